@@ -105,6 +105,11 @@ pub struct ReplanParams {
     pub off_path_m: f64,
     /// Shortest sim time between two requests [s].
     pub min_interval_s: f64,
+    /// The first plan is requested once the position estimate's standard deviation is at most
+    /// this [m]: a plan that starts where the truck is not is a lateral error from the start.
+    pub initial_position_std_m: f64,
+    /// ...or at the latest this long after the first tick [s], whatever the estimate.
+    pub initial_max_wait_s: f64,
 }
 
 /// The controller process.
@@ -169,6 +174,14 @@ impl ControllerParams {
         );
         iss.positive(&f("replan.off_path_m"), self.replan.off_path_m);
         iss.non_negative(&f("replan.min_interval_s"), self.replan.min_interval_s);
+        iss.positive(
+            &f("replan.initial_position_std_m"),
+            self.replan.initial_position_std_m,
+        );
+        iss.non_negative(
+            &f("replan.initial_max_wait_s"),
+            self.replan.initial_max_wait_s,
+        );
         self.estimator.validate(iss, &f("estimator"));
         self.mpc.validate(iss, &f("mpc"));
     }

@@ -22,6 +22,17 @@ pub struct MpcParams {
     pub max_iterations: usize,
     /// Weight on the lateral deviation from the reference point [1/m²].
     pub w_lateral: f64,
+    /// `w_lateral` while a moving obstacle is in the QP (a method is engaged): room to evade.
+    pub avoid_w_lateral: f64,
+    /// `w_heading` while a moving obstacle is in the QP.
+    pub avoid_w_heading: f64,
+    /// `w_curvature` while a moving obstacle is in the QP.
+    pub avoid_w_curvature: f64,
+    /// `w_dcurvature` while a moving obstacle is in the QP.
+    pub avoid_w_dcurvature: f64,
+    /// The avoid weights also apply when the reference comes this close to a static obstacle's
+    /// inflated circle (an obstacle the path does not clear by the MPC's margin plus this) [m].
+    pub avoid_buffer_m: f64,
     /// Weight on the longitudinal deviation from the reference point [1/m²].
     pub w_longitudinal: f64,
     /// Weight on the heading error [1/rad²].
@@ -121,6 +132,10 @@ impl MpcParams {
         iss.int_range(&f("max_iterations"), self.max_iterations as u64, 1, 10_000);
         for (n, v) in [
             ("w_lateral", self.w_lateral),
+            ("avoid_w_lateral", self.avoid_w_lateral),
+            ("avoid_w_heading", self.avoid_w_heading),
+            ("avoid_w_dcurvature", self.avoid_w_dcurvature),
+            ("avoid_buffer_m", self.avoid_buffer_m),
             ("w_longitudinal", self.w_longitudinal),
             ("w_heading", self.w_heading),
             ("w_speed", self.w_speed),
@@ -146,6 +161,7 @@ impl MpcParams {
         for (n, v) in [
             ("w_vref", self.w_vref),
             ("w_curvature", self.w_curvature),
+            ("avoid_w_curvature", self.avoid_w_curvature),
             ("w_brake", self.w_brake),
             ("slack_quadratic", self.slack_quadratic),
             ("state_slack_quadratic", self.state_slack_quadratic),

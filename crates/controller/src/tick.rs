@@ -73,10 +73,18 @@ pub struct ControllerCore {
     lockstep: bool,
     latency_ticks: u64,
     min_interval_ticks: u64,
+    /// Longest wait for a settled estimate before the first request [ticks].
+    initial_wait_ticks: u64,
+    /// The first tick seen.
+    first_tick: Option<u64>,
     estimator: Box<Estimator>,
     est: Box<EstimatorOutput>,
     follower: PurePursuit,
     mpc: Option<(Box<LowLevelMpc>, Box<MpcOutput>)>,
+    /// The MPC drove the last tick (false while holding for a path).
+    mpc_engaged: bool,
+    /// Methods engaged at the last tick (bits, [`ControllerState::mpc_methods`]).
+    mpc_methods: u32,
     path: Box<TrackedPath>,
     pending: Box<PathMsg>,
     pending_valid: bool,
@@ -117,6 +125,8 @@ impl ControllerCore {
             lockstep,
             latency_ticks: (params.planner.planning_latency_s * rate).round() as u64,
             min_interval_ticks: (params.controller.replan.min_interval_s * rate).round() as u64,
+            initial_wait_ticks: (params.controller.replan.initial_max_wait_s * rate).round() as u64,
+            first_tick: None,
             estimator: Box::new(
                 Estimator::new(&EstimatorSetup::from_loaded(&params, s))
                     .map_err(|e| InitError::Estimator(format!("{e:?}")))?,
@@ -139,6 +149,8 @@ impl ControllerCore {
             requested_map_version: 0,
             seq: 0,
             last_curvature: 0.0,
+            mpc_engaged: false,
+            mpc_methods: 0,
             params,
         })
     }
@@ -201,7 +213,12 @@ impl ControllerCore {
                 .last_request_tick
                 .is_none_or(|t| tick >= t + self.min_interval_ticks);
             let reason = if self.last_request_tick.is_none() {
-                Some(ReplanReason::Initial)
+                // Localised first: the plan starts at the estimate.
+                let settled = self.est.ego.position_std_m
+                    <= self.params.controller.replan.initial_position_std_m;
+                let first = *self.first_tick.get_or_insert(tick);
+                (settled || tick >= first + self.initial_wait_ticks)
+                    .then_some(ReplanReason::Initial)
             } else if !interval_ok {
                 None
             } else if self.est.map.version != self.requested_map_version {
@@ -246,6 +263,19 @@ impl ControllerCore {
             Some((mpc, mout)) => {
                 if self.path.valid {
                     let p = self.est.ego.pose;
+                    if !self.mpc_engaged {
+                        // Taking over from the hold: the cruise set point starts at the
+                        // current speed (not at the hold's 0, which the vRef rate limit would
+                        // turn into seconds of braking from speed) and the steering where
+                        // the wheels are.
+                        let seed = Actuation {
+                            vref_mps: p.speed.max(0.0),
+                            curvature_demand_1pm: self.est.ego.curvature,
+                            ..Default::default()
+                        };
+                        mpc.set_last_command(&seed, 0.0, 0.0);
+                        self.mpc_engaged = true;
+                    }
                     self.path.update_nearest(p.x, p.y);
                     let inp = MpcInput {
                         estimate: self.est.ego,
@@ -256,6 +286,10 @@ impl ControllerCore {
                         time_s: t_ns as f64 * 1e-9,
                     };
                     mpc.step(&inp, mout);
+                    self.mpc_methods = mout.methods[..mout.method_count]
+                        .iter()
+                        .filter_map(|m| m.method)
+                        .fold(0, |mask, m| mask | 1 << (m as u32 - 1));
                     FollowCommand {
                         vref_mps: mout.actuation.vref_mps,
                         brake_demand_mps2: mout.actuation.brake_demand_mps2,
@@ -264,6 +298,8 @@ impl ControllerCore {
                     }
                 } else {
                     // No path yet: hold still (the same hold as the baseline's).
+                    self.mpc_engaged = false;
+                    self.mpc_methods = 0;
                     self.follower.step(&self.est.ego, &mut self.path)
                 }
             }
@@ -320,6 +356,7 @@ impl ControllerCore {
         } else {
             0.0
         };
+        st.mpc_methods = self.mpc_methods;
         st.map = self.est.map;
         status
     }

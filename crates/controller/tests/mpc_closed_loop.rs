@@ -91,14 +91,19 @@ fn static_obstacles_beside_the_path_keep_the_margin() {
 #[cfg_attr(debug_assertions, ignore = "slow in debug; run with --release")]
 fn obstacle_on_the_path_is_avoided_around_it() {
     // A standing obstacle 1 m left of the path (the planner did not know it): the MPC steers
-    // around it by its hyperplanes and keeps the margin.
+    // around it by its hyperplanes and keeps its own static margin (smaller than the planner's,
+    // which re-plans with its full margin once the obstacle is in the map).
     let p = mpc_params("\"auto\"", "");
     let path = straight_path(90.0, 6.0, 0.0);
     let statics = [(45.0, 1.5, 1.0)];
     let st = run(&p, &path, &statics, &[], (0.0, 0.0, 0.0, 0.0), 45.0);
     eprintln!("on path: {st:?}");
     assert!(st.reached_end, "{st:?}");
-    assert!(st.min_clearance_m >= 1.0 - 0.05, "{st:?}");
+    let margin = p.controller.mpc.static_margin_m;
+    assert!(
+        st.min_clearance_m >= margin - 0.05,
+        "margin {margin}: {st:?}"
+    );
 }
 
 #[test]
@@ -111,7 +116,8 @@ fn move_blocking_and_no_blocking_both_work() {
         let st = run(&p, &path, &statics, &[], (0.0, 0.0, 0.0, 0.0), 40.0);
         eprintln!("blocking {}: {st:?}", extra.is_empty());
         assert!(st.reached_end, "{extra}: {st:?}");
-        assert!(st.min_clearance_m >= 1.0 - 0.05, "{extra}: {st:?}");
+        let margin = p.controller.mpc.static_margin_m;
+        assert!(st.min_clearance_m >= margin - 0.05, "{extra}: {st:?}");
         assert_eq!(st.fallbacks + st.stops, 0, "{extra}: {st:?}");
     }
 }

@@ -539,6 +539,9 @@ pub struct ControllerState {
     pub tracks: TrackList,
     /// Lateral deviation from the path being followed [m].
     pub lateral_error_m: f64,
+    /// Moving-obstacle methods (4.3.3) engaged this tick, as bits: bit m − 1 for Method m
+    /// (0 with the baseline controller or without a conflict).
+    pub mpc_methods: u32,
     /// The map after this tick's updates.
     pub map: MapSnapshot,
 }

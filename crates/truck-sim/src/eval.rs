@@ -63,6 +63,8 @@ pub struct RunRecord {
     pub max_lateral_accel: f64,
     /// MPC QP solve times [ns] (ticks where the MPC ran).
     pub qp_solve_ns: Vec<u64>,
+    /// Ticks with each moving-obstacle method (1..4) engaged.
+    pub method_ticks: [u64; 4],
 }
 
 impl RunRecord {
@@ -94,6 +96,11 @@ impl RunRecord {
     /// Takes one controller state.
     pub fn on_state(&mut self, s: &ControllerState) {
         self.states.push(*s);
+        for (m, n) in self.method_ticks.iter_mut().enumerate() {
+            if s.mpc_methods & (1 << m) != 0 {
+                *n += 1;
+            }
+        }
         if s.path_request_id != 0 {
             self.lateral_errors.push(s.lateral_error_m);
         }
@@ -231,6 +238,8 @@ pub struct ControllerReport {
     pub max_lateral_accel_mps2: f64,
     /// MPC QP solve wall time [µs] (zeros with the baseline controller).
     pub qp_solve_us: Percentiles,
+    /// Ticks with each moving-obstacle method engaged, Methods 1, 2, 3, 4 (4.3.3).
+    pub method_ticks: [u64; 4],
 }
 
 /// Planner figures.
@@ -433,6 +442,7 @@ pub fn build_report(
                 .unwrap_or(0),
             max_brake_demand_mps2: rec.max_brake_demand,
             max_lateral_accel_mps2: rec.max_lateral_accel,
+            method_ticks: rec.method_ticks,
             qp_solve_us: Percentiles {
                 p50: percentile(&rec.qp_solve_ns, 0.5) as f64 / 1000.0,
                 p99: percentile(&rec.qp_solve_ns, 0.99) as f64 / 1000.0,
@@ -549,6 +559,14 @@ pub fn summary(r: &Report) -> String {
         "  path tracking lateral RMS {:.2} m, max {:.2} m | CAN frames {}",
         r.tracking.lateral_rms_m, r.tracking.lateral_max_m, r.can.frames
     );
+    if r.controller_kind == "mpc" {
+        let m = r.controller.method_ticks;
+        let _ = writeln!(
+            s,
+            "  moving-obstacle methods engaged (ticks): 1 pass behind {}, 2 yield {}, 3 pass ahead {}, 4 time-varying {}",
+            m[0], m[1], m[2], m[3]
+        );
+    }
     s
 }
 

@@ -936,7 +936,25 @@ impl LowLevelMpc {
         }
     }
 
-    /// Circle centre `i` at state `x` (exact, not linearised).
+    /// True when the reference itself comes within `avoid_buffer_m` of a selected static
+    /// obstacle's inflated circle: the path does not leave the MPC room, so it tracks loosely.
+    fn reference_near_static(&self) -> bool {
+        let nc = self.p.footprint_circles.min(MAX_CIRCLES);
+        for &(ox, oy, r) in &self.static_sel[..self.n_static] {
+            let reach = r + self.p.avoid_buffer_m;
+            for k in 0..=self.n {
+                let rk = &self.refs[k];
+                for i in 0..nc {
+                    let (cx, cy) = self.circle_at_ref(rk, i);
+                    if (cx - ox).hypot(cy - oy) < reach {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
     /// Circle centre `i` at the linearisation point of step `k` (cached sin / cos).
     #[inline]
     fn circle_at_lin(&self, k: usize, i: usize) -> (f64, f64) {
@@ -1327,7 +1345,23 @@ impl LowLevelMpc {
             self.cvec[k + 1] = a * self.cvec[k] + self.d_vecs[k];
         }
 
-        // Objective (4.3.4): tracking per step.
+        // Objective (4.3.4): tracking per step; looser while a moving obstacle is in the QP.
+        let avoiding = self.n_moving > 0 || self.reference_near_static();
+        let (w_lat, w_psi, w_cd, w_dcd) = if avoiding {
+            (
+                self.p.avoid_w_lateral,
+                self.p.avoid_w_heading,
+                self.p.avoid_w_curvature,
+                self.p.avoid_w_dcurvature,
+            )
+        } else {
+            (
+                self.p.w_lateral,
+                self.p.w_heading,
+                self.p.w_curvature,
+                self.p.w_dcurvature,
+            )
+        };
         for k in 1..=n {
             let wf = if k == n { self.p.terminal_factor } else { 1.0 };
             let r = self.refs[k];
@@ -1335,13 +1369,13 @@ impl LowLevelMpc {
             let (sr, cr) = r.heading.sin_cos();
             let terms: [([f64; 4], f64, f64); 4] = [
                 // ([aX, aY, aV, aPSI], target, weight)
-                ([-sr, cr, 0.0, 0.0], -sr * r.x + cr * r.y, self.p.w_lateral),
+                ([-sr, cr, 0.0, 0.0], -sr * r.x + cr * r.y, w_lat),
                 (
                     [cr, sr, 0.0, 0.0],
                     cr * r.x + sr * r.y,
                     self.p.w_longitudinal,
                 ),
-                ([0.0, 0.0, 0.0, 1.0], r.heading, self.p.w_heading),
+                ([0.0, 0.0, 0.0, 1.0], r.heading, w_psi),
                 ([0.0, 0.0, 1.0, 0.0], r.speed, self.p.w_speed),
             ];
             for (a, target, w) in terms {
@@ -1389,7 +1423,7 @@ impl LowLevelMpc {
             let base = ns + 3 * j;
             let efforts = [
                 (iu::VREF, self.p.w_vref, r.speed.max(0.0), self.p.w_dvref),
-                (iu::CD, self.p.w_curvature, r.curvature, self.p.w_dcurvature),
+                (iu::CD, w_cd, r.curvature, w_dcd),
                 (iu::BD, self.p.w_brake, 0.0, self.p.w_dbrake),
             ];
             for (iu_, w, target, wd) in efforts {

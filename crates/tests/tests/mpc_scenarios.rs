@@ -1,0 +1,57 @@
+//! Issue 5 through the three processes: every moving-obstacle scenario, at its own seed and
+//! method, reaches the goal without collision, keeps the MPC's moving-obstacle margin, and the
+//! `methodN` scenarios really engage Method N (report.json `controller.method_ticks`).
+use std::time::Duration;
+use tests::*;
+
+fn run(name: &str) -> serde_json::Value {
+    let out = out_dir(&format!("mpc-{name}"));
+    let o = truck_sim(
+        &[
+            "run",
+            scenario(name).to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_secs(600),
+    );
+    assert!(
+        o.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    report(&out)
+}
+
+#[test]
+fn moving_obstacle_scenarios_reach_the_goal_with_the_margin() {
+    // config/controller.toml [mpc] moving_margin_m.
+    let margin = 1.0;
+    for (name, method) in [
+        ("crossing_left", None),
+        ("crossing_right", None),
+        ("oncoming", None),
+        ("cut_in", None),
+        ("method1", Some(1)),
+        ("method2", Some(2)),
+        ("method3", Some(3)),
+        ("method4", Some(4)),
+    ] {
+        let r = run(name);
+        let ticks = &r["controller"]["method_ticks"];
+        println!(
+            "{name}: {} in {} s, min clearance {} m, method ticks {ticks}",
+            r["outcome"], r["sim_time_s"], r["min_clearance_m"]
+        );
+        assert_eq!(r["controller_kind"], "mpc", "{name}");
+        assert_eq!(r["outcome"], "goal_reached", "{name}: {r}");
+        assert_eq!(r["collisions"], 0, "{name}");
+        let clearance = r["min_clearance_m"].as_f64().unwrap();
+        assert!(clearance >= margin, "{name}: min clearance {clearance} m");
+        let engaged: Vec<u64> = (0..4).map(|i| ticks[i].as_u64().unwrap()).collect();
+        assert!(engaged.iter().sum::<u64>() > 0, "{name}: no method engaged");
+        if let Some(m) = method {
+            assert!(engaged[m - 1] > 0, "{name}: Method {m} never engaged");
+        }
+    }
+}
