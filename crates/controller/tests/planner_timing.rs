@@ -1,6 +1,7 @@
 //! Prints where the planner's time goes (run with --release -- --ignored --nocapture).
 //! `time_breakdown` reads optional overrides from the environment: P_IL (interval_length_m),
-//! P_MINN (min_intervals), P_IT (scp_max_iterations), P_HB (heading_bins), P_TR (trust_region_m).
+//! P_MINN (min_intervals), P_IT (scp_max_iterations), P_HB (heading_bins), P_TR (trust_region_m),
+//! P_BUDGET (time_budget_ms).
 use controller::planner::*;
 use ipc_types::msg::{MapObstacle, PathMsg, Pose};
 use std::path::PathBuf;
@@ -60,6 +61,9 @@ fn time_breakdown() {
             }
             if let Some(v) = ev("P_TR") {
                 params.planner.trust_region_m = v;
+            }
+            if let Some(v) = ev("P_BUDGET") {
+                params.planner.time_budget_ms = v;
             }
         }
         let mut planner = HighLevelPlanner::new(&params, &s.map).unwrap();
@@ -147,7 +151,14 @@ fn one_trace() {
     let l = config::load_scenario(&p).unwrap();
     let mut params = l.params.clone();
     params.planner.time_budget_ms = 10000.0;
-    params.planner.scp_max_iterations = 40;
+    let ev = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    params.planner.scp_max_iterations = ev("P_IT").map_or(40, |v| v as _);
+    if let Some(v) = ev("P_IL") {
+        params.planner.interval_length_m = v;
+    }
+    if let Some(v) = ev("P_TR") {
+        params.planner.trust_region_m = v;
+    }
     let r = plan_offline(&l.scenario, &params).unwrap().report;
     println!("{r:?}");
 }

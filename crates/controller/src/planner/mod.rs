@@ -3,7 +3,8 @@
 //! [`HighLevelPlanner::plan`] solves the optimal control problem of 4.2 (point-mass model
 //! (4.3)–(4.5), objectives of 4.2.3, static obstacles as circles (4.2)) over the known map:
 //! 1. hybrid A* with reverse motions on the inflated obstacles gives a collision-free,
-//!    kinematically feasible path ([`search`]), timed by a speed profile ([`warm`]);
+//!    kinematically feasible path ([`search`]), shortened by collision-free Dubins shortcuts
+//!    ([`search::HybridAStar::shortcut`]) and timed by a speed profile ([`warm`]);
 //! 2. sequential convex programming with Clarabel QPs refines it ([`scp`]);
 //! 3. the best safe iterate is re-simulated, checked densely with the exact footprint
 //!    ([`collision::dense_clearance`]) and resampled into a [`PathMsg`].
@@ -57,6 +58,16 @@ impl std::error::Error for PlannerInitError {}
 
 /// Largest search grid (cells × heading bins).
 pub const MAX_GRID_CELLS: usize = 20_000_000;
+
+/// Turning radius of the Dubins shortcuts of the search path, in units of the search's
+/// smallest radius. Gentle arcs keep the warm start's steering and lateral-acceleration speed
+/// dips small (measured over the six scenarios: 1× → warm J 53 / 78 for one / two obstacles,
+/// 3× → 46 / 69, the unshortened search path 62 / 99; SCP then needs about half the
+/// iterations to the same objective).
+pub const SHORTCUT_RADIUS_FACTOR: f64 = 3.0;
+
+/// Candidate stretches checked per pose by the shortcut pass (bounds its time).
+pub const SHORTCUT_TRIES: usize = 16;
 
 /// Where the returned path came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -326,6 +337,15 @@ impl HighLevelPlanner {
             &set,
             deadline,
         )?;
+        let segs = self.astar.shortcut(
+            p0,
+            &segs,
+            obstacles,
+            &self.cover,
+            &set,
+            SHORTCUT_RADIUS_FACTOR / set.max_kappa,
+            SHORTCUT_TRIES,
+        );
         let dense = warm::densify((start.x, start.y, start.heading), &segs, 0.25);
         let mut lim = self.lim;
         lim.v_forward *= speed_scale;

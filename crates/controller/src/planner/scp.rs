@@ -286,9 +286,12 @@ pub fn solve(
     let mut settings = DefaultSettings::<f64> {
         verbose: false,
         max_iter: 60,
-        tol_gap_abs: 1e-5,
-        tol_gap_rel: 1e-5,
-        tol_feas: 1e-6,
+        // The QP is a local model inside a trust region: its solution is needed to a few
+        // digits only (measured: 10 % fewer interior-point iterations than 1e-5 / 1e-6, the
+        // same converged objectives to 1e-4 relative).
+        tol_gap_abs: 1e-4,
+        tol_gap_rel: 1e-4,
+        tol_feas: 1e-5,
         // Small, well-scaled QPs on a loaded machine: one thread, no iterative refinement
         // (measured: the same iterates and objectives, ~30 % less time per QP).
         max_threads: 1,

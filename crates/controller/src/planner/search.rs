@@ -497,6 +497,71 @@ impl HybridAStar {
         }
     }
 
+    /// Shortens a path found by [`Self::search`] (same obstacles and settings, right after it):
+    /// within each run of one driving direction, the longest stretch between two of its poses
+    /// that a collision-free Dubins path of turning radius `radius` drives in less distance is
+    /// replaced by that Dubins path. The weighted search's detours and grid-snapped wiggles
+    /// would otherwise cost the optimiser many trust-region steps to pull straight. At most
+    /// `tries` candidate stretches are checked per pose.
+    #[allow(clippy::too_many_arguments)]
+    pub fn shortcut(
+        &self,
+        start: (f64, f64, f64),
+        segs: &[Segment],
+        obstacles: &[Circle],
+        cover: &Cover,
+        s: &SearchSettings,
+        radius: f64,
+        tries: usize,
+    ) -> Vec<Segment> {
+        let m = segs.len();
+        let mut poses = Vec::with_capacity(m + 1);
+        let mut p = start;
+        poses.push(p);
+        for q in segs {
+            p = arc(p.0, p.1, p.2, q.kappa, q.dir * q.length);
+            poses.push(p);
+        }
+        let mut out = Vec::with_capacity(m);
+        let mut i = 0;
+        while i < m {
+            let dir = segs[i].dir;
+            let mut e = i;
+            while e < m && segs[e].dir == dir {
+                e += 1;
+            }
+            // Candidate ends e, e − stride, … down to i + 2.
+            let stride = ((e - i) / tries.max(1)).max(1);
+            let mut found = None;
+            let mut j = e;
+            while j >= i + 2 {
+                let old: f64 = segs[i..j].iter().map(|q| q.length).sum();
+                if let Some(d) = dubins(poses[i], poses[j], radius, dir) {
+                    let len: f64 = d.iter().map(|q| q.length).sum();
+                    if len < old - 1e-3 && self.segments_free(poses[i], &d, obstacles, cover, s) {
+                        found = Some((j, d));
+                        break;
+                    }
+                }
+                if j < i + 2 + stride {
+                    break;
+                }
+                j -= stride;
+            }
+            match found {
+                Some((j, d)) => {
+                    out.extend(d.iter().filter(|q| q.length > 1e-9));
+                    i = j;
+                }
+                None => {
+                    out.push(segs[i]);
+                    i += 1;
+                }
+            }
+        }
+        out
+    }
+
     fn reconstruct(&self, mut idx: u32, step: f64) -> Vec<Segment> {
         let mut segs = Vec::new();
         while self.nodes[idx as usize].parent != u32::MAX {
