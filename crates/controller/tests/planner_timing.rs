@@ -1,7 +1,8 @@
 //! Prints where the planner's time goes (run with --release -- --ignored --nocapture).
 //! `time_breakdown` reads optional overrides from the environment: P_IL (interval_length_m),
 //! P_MINN (min_intervals), P_IT (scp_max_iterations), P_HB (heading_bins), P_TR (trust_region_m),
-//! P_BUDGET (time_budget_ms).
+//! P_BUDGET (time_budget_ms). `one_trace` (scenario from SCEN, default one_obstacle) reads P_IT
+//! (default 40), P_IL and P_TR.
 use controller::planner::*;
 use ipc_types::msg::{MapObstacle, PathMsg, Pose};
 use std::path::PathBuf;
