@@ -54,6 +54,13 @@ fn run(
     setup.start.heading = sim.truck.psi;
     setup.start.speed = sim.truck.v;
     setup.frame = sim.frame;
+    let envf = |k: &str| std::env::var(k).ok().map(|v| v.parse::<f64>().unwrap());
+    if let Some(v) = envf("DIAG_CV_ACCEL") {
+        setup.params.tracker.cv_accel_psd = v;
+    }
+    if let Some(v) = envf("DIAG_CV_HEADING") {
+        setup.params.tracker.cv_heading_psd = v;
+    }
     let mut est = Estimator::new(&setup).expect("estimator builds");
     let mut out = EstimatorOutput::default();
     let n = (duration_s * 1e9 / PERIOD_NS as f64) as usize;
@@ -701,4 +708,130 @@ fn deterministic_and_clone_equivalent() {
         }
     }
     assert!(oa.tracks.count > 0 && oa.map.count > 0);
+}
+
+/// Diagnostic (local): per seed, the constant-speed obstacle's errors at 2, 2.5 and 3 s of
+/// observation and where the largest 4 s prediction error occurs.
+#[test]
+#[ignore]
+fn cv_error_profile() {
+    let mut worst = (0.0f64, 0.0f64);
+    let mut acc = [[0.0f64; 3]; 3];
+    let mut fails = [0u32; 3];
+    for seed in seeds(&[5]) {
+        let loaded = default_loaded();
+        let mut sensors = loaded.params.sensors.clone();
+        if std::env::var("DIAG_IDEAL_EGO").is_ok() {
+            sensors.imu.yaw_rate_std_radps = 1e-6;
+            sensors.wheel_speed.std_mps = 1e-6;
+        }
+        if std::env::var("DIAG_IDEAL_RANGE").is_ok() {
+            sensors.radar.range_std_m = 1e-6;
+            sensors.radar.range_rate_std_mps = 1e-6;
+            sensors.radar.radius_std_m = 1e-6;
+        }
+        let mut s = TruthSim::new(
+            &sensors,
+            loaded.scenario.map.frame(),
+            SimTruck::default(),
+            seed,
+        );
+        s.obstacles = vec![cv_obstacle(), SimObstacle::fixed(30.0, 8.0, 1.0)];
+        let r = run(s, 14.0, straight(3.0), |_, _| {});
+        let mut rows = Vec::new();
+        let mut maxp = (0.0f64, 0.0f64, 0.0f64);
+        for (k, o) in r.outputs.iter().enumerate() {
+            let Some(t) = o.tracks.tracks().first() else {
+                continue;
+            };
+            if std::env::var("DIAG_TRACE").is_ok() && k % 5 == 0 && t.age_s < 5.0 {
+                let ob = &r.truths[k].obstacles[0];
+                println!(
+                    "  age {:.2} ds {:+.3} dh {:+.4} dx {:+.3} dy {:+.3} {:?}",
+                    t.age_s,
+                    t.speed - ob.speed,
+                    wrap_angle(t.heading - ob.heading),
+                    t.x - ob.x,
+                    t.y - ob.y,
+                    t.model
+                );
+            }
+            if t.age_s < 2.0 {
+                continue;
+            }
+            let ob = &r.truths[k].obstacles[0];
+            let ds = t.speed - ob.speed;
+            let dh = wrap_angle(t.heading - ob.heading);
+            let kf = k + 200;
+            let pe = r.truths.get(kf).map(|tf| {
+                let of = &tf.obstacles[0];
+                let (px, py) = controller::estimator::tracker::predict_track(t, 4.0);
+                (px - of.x).hypot(py - of.y)
+            });
+            if let Some(pe) = pe {
+                if pe > maxp.0 {
+                    maxp = (pe, t.age_s, ds);
+                }
+            }
+            if rows.len() < 3 && t.age_s >= 2.0 + 0.5 * rows.len() as f64 {
+                let a = &mut acc[rows.len()];
+                a[0] += ds * ds;
+                a[1] += dh * dh;
+                a[2] += pe.unwrap_or(0.0).powi(2);
+                rows.push(format!(
+                    "age {:.2} ds {:+.3} dh {:+.4} pe {:.2} {:?}",
+                    t.age_s,
+                    ds,
+                    dh,
+                    pe.unwrap_or(f64::NAN),
+                    t.model
+                ));
+            }
+        }
+        worst.0 = worst.0.max(maxp.0);
+        if std::env::var("DIAG_EGO").is_ok() {
+            let n = r.truths.len() as f64;
+            let pe2: f64 = (0..r.truths.len()).map(|k| r.pos_err(k).powi(2)).sum();
+            let he2: f64 = (0..r.truths.len())
+                .map(|k| {
+                    wrap_angle(r.states[k].estimate.pose.heading - r.truths[k].truck.psi).powi(2)
+                })
+                .sum();
+            println!(
+                "  ego rms pos {:.3} heading {:.4}",
+                (pe2 / n).sqrt(),
+                (he2 / n).sqrt()
+            );
+        }
+        let (se, _) = speed_heading_max(&r);
+        fails[0] += u32::from(se > 0.3);
+        fails[1] += u32::from(maxp.0 > 1.0);
+        fails[2] += 1;
+        println!(
+            "seed {seed}: {} | max pe {:.2} at age {:.2} (ds {:+.3})",
+            rows.join(" | "),
+            maxp.0,
+            maxp.1,
+            maxp.2
+        );
+    }
+    let n = fails[2] as f64;
+    for (i, a) in acc.iter().enumerate() {
+        println!(
+            "age {:.1}: rms ds {:.3} dh {:.4} pe {:.3}",
+            2.0 + 0.5 * i as f64,
+            (a[0] / n).sqrt(),
+            (a[1] / n).sqrt(),
+            (a[2] / n).sqrt()
+        );
+    }
+    println!(
+        "worst {:.2}; seeds with speed > 0.3: {}, prediction > 1 m: {} of {}",
+        worst.0, fails[0], fails[1], fails[2]
+    );
+}
+
+fn speed_heading_max(r: &Run) -> (f64, f64) {
+    let cv = r.eval().tracking.cv;
+    (cv.speed_error_max_mps, cv.heading_error_max_rad)
 }

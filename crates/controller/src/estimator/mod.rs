@@ -206,6 +206,11 @@ struct Odometry {
     x: f64,
     y: f64,
     psi: f64,
+    // Speed and yaw rate at the previous scan (the step integrates their mean: the truck
+    // accelerates between scans, and the end value alone would bias the frame by
+    // `a dt² / 2` per scan).
+    v: f64,
+    w: f64,
 }
 
 fn pose_finite(f: &SensorFrame) -> bool {
@@ -379,14 +384,19 @@ impl Estimator {
                 x: ego.x,
                 y: ego.y,
                 psi: ego.psi,
+                v: ego.v,
+                w: ego.w,
             };
         } else {
             let dt = (t_s - od.t_s).clamp(0.0, 1.0);
-            let pm = od.psi + 0.5 * ego.w * dt;
-            od.x += ego.v * pm.cos() * dt;
-            od.y += ego.v * pm.sin() * dt;
-            od.psi = ipc_types::geometry::wrap_angle(od.psi + ego.w * dt);
+            let (v, w) = (0.5 * (od.v + ego.v), 0.5 * (od.w + ego.w));
+            let pm = od.psi + 0.5 * w * dt;
+            od.x += v * pm.cos() * dt;
+            od.y += v * pm.sin() * dt;
+            od.psi = ipc_types::geometry::wrap_angle(od.psi + w * dt);
             od.t_s = t_s;
+            od.v = ego.v;
+            od.w = ego.w;
         }
         let ego_o = EgoAtScan {
             x: od.x,

@@ -2,7 +2,13 @@
 //!
 //! Every track runs a bank of three EKFs (Algorithm 2) on the same detections:
 //! - constant position (3.11): `[X_o, Y_o]`, `Ẋ_o = Ẏ_o = 0`;
-//! - constant speed (3.12): `[X_o, Y_o, v_o, ψ_o]`, `Ẋ_o = v_o cos ψ_o`, `Ẏ_o = v_o sin ψ_o`;
+//! - constant speed (3.12): `Ẋ_o = v_o cos ψ_o`, `Ẏ_o = v_o sin ψ_o` with `v_o`, `ψ_o` constant,
+//!   kept in Cartesian velocity `[X_o, Y_o, Ẋ_o, Ẏ_o]` (the same motion; `v_o = |(Ẋ_o, Ẏ_o)|`,
+//!   `ψ_o = atan2(Ẏ_o, Ẋ_o)`). In these coordinates the model and both measurements (centre and
+//!   range rate `u·v`) are linear, so the filter is the recursive form of the weighted least
+//!   squares the track starts from and reaches its Cramér–Rao bound; a polar `[v_o, ψ_o]` EKF
+//!   started with the heading uncertainty of a young track (0.1–0.2 rad) linearises badly
+//!   and was measured 1.4× above the bound in speed;
 //! - coordinated turn, polar velocity (3.13): `[X_o, Y_o, v_o, ψ_o, ω]` with `ψ̇_o = ω`.
 //!
 //! The measurement is the detection's global centre and its range rate,
@@ -141,6 +147,48 @@ fn norm_polar<const N: usize>(x: &mut SVector<f64, N>) {
     x[3] = wrap_angle(x[3]);
 }
 
+/// `[X, Y, v, ψ]` with covariance → `[X, Y, Ẋ, Ẏ]` (first-order covariance transform).
+fn polar_to_cartesian(
+    x: &SVector<f64, 4>,
+    p: &SMatrix<f64, 4, 4>,
+) -> (SVector<f64, 4>, SMatrix<f64, 4, 4>) {
+    let (s, c) = x[3].sin_cos();
+    let mut j = SMatrix::<f64, 4, 4>::identity();
+    j[(2, 2)] = c;
+    j[(2, 3)] = -x[2] * s;
+    j[(3, 2)] = s;
+    j[(3, 3)] = x[2] * c;
+    let pc = j * p * j.transpose();
+    (
+        SVector::<f64, 4>::new(x[0], x[1], x[2] * c, x[2] * s),
+        0.5 * (pc + pc.transpose()),
+    )
+}
+
+/// `[X, Y, Ẋ, Ẏ]` with covariance → `[X, Y, v, ψ]` (first-order; the heading variance is
+/// capped at 1 rad² for a speed near zero).
+fn cartesian_to_polar(
+    x: &SVector<f64, 4>,
+    p: &SMatrix<f64, 4, 4>,
+) -> (SVector<f64, 4>, SMatrix<f64, 4, 4>) {
+    let v = x[2].hypot(x[3]);
+    let (c, s) = if v > 1e-6 {
+        (x[2] / v, x[3] / v)
+    } else {
+        (1.0, 0.0)
+    };
+    let vj = v.max(0.1);
+    let mut j = SMatrix::<f64, 4, 4>::identity();
+    j[(2, 2)] = c;
+    j[(2, 3)] = s;
+    j[(3, 2)] = -s / vj;
+    j[(3, 3)] = c / vj;
+    let mut pp = j * p * j.transpose();
+    pp = 0.5 * (pp + pp.transpose());
+    pp[(3, 3)] = pp[(3, 3)].min(1.0);
+    (SVector::<f64, 4>::new(x[0], x[1], v, s.atan2(c)), pp)
+}
+
 /// EKF measurement update with a 3-D measurement; returns the log-likelihood of the innovation.
 fn kf_update<const N: usize>(
     x: &mut SVector<f64, N>,
@@ -189,9 +237,9 @@ impl Bank {
             mu: [0.1, 0.6, 0.3],
             ..Default::default()
         };
-        b.cv_x = SVector::<f64, 4>::new(f.x, f.y, speed, heading);
+        b.cv_x = SVector::<f64, 4>::new(f.x, f.y, f.vx, f.vy);
         b.cv_p = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::<f64, 4>::new(
-            f.pos_var, f.pos_var, vel_var, head_var,
+            f.pos_var, f.pos_var, vel_var, vel_var,
         ));
         b.ct_x = SVector::<f64, 5>::new(f.x, f.y, speed, heading, 0.0);
         b.ct_p = SMatrix::<f64, 5, 5>::from_diagonal(&SVector::<f64, 5>::new(
@@ -201,7 +249,6 @@ impl Bank {
             head_var,
             INIT_TURN_STD_RADPS * INIT_TURN_STD_RADPS,
         ));
-        norm_polar(&mut b.cv_x);
         norm_polar(&mut b.ct_x);
         b
     }
@@ -230,12 +277,33 @@ impl Bank {
             mu: [0.1, 0.6, 0.3],
             ..Default::default()
         };
-        b.cv_x = SVector::<f64, 4>::new(x[0], x[1], v, s.atan2(c));
-        b.cv_p = pp;
+        b.cv_x = *x;
+        b.cv_p = 0.5 * (p + p.transpose());
         b.ct_x = SVector::<f64, 5>::new(x[0], x[1], v, s.atan2(c), 0.0);
         b.ct_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&pp);
         b.ct_p[(4, 4)] = INIT_TURN_STD_RADPS * INIT_TURN_STD_RADPS;
         Some(b)
+    }
+
+    /// Speed of the CV filter, `|(Ẋ, Ẏ)|`.
+    fn cv_speed(&self) -> f64 {
+        self.cv_x[2].hypot(self.cv_x[3])
+    }
+
+    /// Heading of the CV filter, `atan2(Ẏ, Ẋ)`.
+    fn cv_heading(&self) -> f64 {
+        self.cv_x[3].atan2(self.cv_x[2])
+    }
+
+    /// Variance of the CV speed (along the velocity direction).
+    fn cv_speed_var(&self) -> f64 {
+        let v = self.cv_speed();
+        if v < 1e-6 {
+            return 0.5 * (self.cv_p[(2, 2)] + self.cv_p[(3, 3)]);
+        }
+        let e = Vector2::new(self.cv_x[2] / v, self.cv_x[3] / v);
+        let pv = self.cv_p.fixed_view::<2, 2>(2, 2).into_owned();
+        (e.transpose() * pv * e)[(0, 0)]
     }
 
     fn best(&self) -> usize {
@@ -257,20 +325,40 @@ impl Bank {
         for _ in 0..n {
             // CP (3.11).
             self.cp_p += Matrix2::identity() * (p.cp_position_psd * h);
-            // CV (3.12).
+            // CV (3.12), Cartesian velocity. Process noise: speed random walk
+            // (`cv_accel_psd`) along the velocity, heading random walk (`cv_heading_psd`,
+            // i.e. `v² cv_heading_psd` of velocity) across it, integrated into position.
             {
                 let x = self.cv_x;
-                let (s, c) = x[3].sin_cos();
-                self.cv_x[0] += h * x[2] * c;
-                self.cv_x[1] += h * x[2] * s;
+                self.cv_x[0] += h * x[2];
+                self.cv_x[1] += h * x[3];
                 let mut f = SMatrix::<f64, 4, 4>::identity();
-                f[(0, 2)] = h * c;
-                f[(0, 3)] = -h * x[2] * s;
-                f[(1, 2)] = h * s;
-                f[(1, 3)] = h * x[2] * c;
-                let q =
-                    SVector::<f64, 4>::new(POS_PSD, POS_PSD, p.cv_accel_psd, p.cv_heading_psd) * h;
-                self.cv_p = f * self.cv_p * f.transpose() + SMatrix::from_diagonal(&q);
+                f[(0, 2)] = h;
+                f[(1, 3)] = h;
+                let v2 = x[2] * x[2] + x[3] * x[3];
+                let (ex, ey) = if v2 > 1e-6 {
+                    let v = v2.sqrt();
+                    (x[2] / v, x[3] / v)
+                } else {
+                    (1.0, 0.0)
+                };
+                let ql = p.cv_accel_psd;
+                let qn = p.cv_heading_psd * v2;
+                let qv = Matrix2::new(
+                    ql * ex * ex + qn * ey * ey,
+                    (ql - qn) * ex * ey,
+                    (ql - qn) * ex * ey,
+                    ql * ey * ey + qn * ex * ex,
+                );
+                let mut q = SMatrix::<f64, 4, 4>::zeros();
+                q.fixed_view_mut::<2, 2>(0, 0)
+                    .copy_from(&(qv * (h * h * h / 3.0) + Matrix2::identity() * POS_PSD * h));
+                q.fixed_view_mut::<2, 2>(0, 2)
+                    .copy_from(&(qv * (h * h / 2.0)));
+                q.fixed_view_mut::<2, 2>(2, 0)
+                    .copy_from(&(qv * (h * h / 2.0)));
+                q.fixed_view_mut::<2, 2>(2, 2).copy_from(&(qv * h));
+                self.cv_p = f * self.cv_p * f.transpose() + q;
             }
             // CT (3.13), midpoint heading.
             {
@@ -337,20 +425,18 @@ impl Bank {
                 ll[M_CP] = l;
             }
         }
-        // CV.
+        // CV: linear in the Cartesian velocity.
         {
             let x = self.cv_x;
-            let (s, c) = x[3].sin_cos();
-            let (rr, ux, uy) = g.predicted_range_rate(x[0], x[1], x[2] * c, x[2] * s);
+            let (rr, ux, uy) = g.predicted_range_rate(x[0], x[1], x[2], x[3]);
             let innov = Vector3::new(g.x - x[0], g.y - x[1], g.range_rate - rr);
             let mut h = SMatrix::<f64, 3, 4>::zeros();
             h[(0, 0)] = 1.0;
             h[(1, 1)] = 1.0;
-            h[(2, 2)] = ux * c + uy * s;
-            h[(2, 3)] = x[2] * (-ux * s + uy * c);
+            h[(2, 2)] = ux;
+            h[(2, 3)] = uy;
             if let Some(l) = kf_update(&mut self.cv_x, &mut self.cv_p, innov, h, r) {
                 ll[M_CV] = l;
-                norm_polar(&mut self.cv_x);
             }
         }
         // CT.
@@ -402,26 +488,20 @@ impl Bank {
                     self.cp_p = p;
                 }
                 (M_CV, M_CT) => {
-                    self.cv_x = self.ct_x.fixed_rows::<4>(0).into_owned();
-                    self.cv_p = self.ct_p.fixed_view::<4, 4>(0, 0).into_owned();
+                    let polar = self.ct_x.fixed_rows::<4>(0).into_owned();
+                    let pp = self.ct_p.fixed_view::<4, 4>(0, 0).into_owned();
+                    (self.cv_x, self.cv_p) = polar_to_cartesian(&polar, &pp);
                 }
                 (M_CT, M_CV) => {
-                    self.ct_x = SVector::<f64, 5>::new(
-                        self.cv_x[0],
-                        self.cv_x[1],
-                        self.cv_x[2],
-                        self.cv_x[3],
-                        0.0,
-                    );
+                    let (x4, p4) = cartesian_to_polar(&self.cv_x, &self.cv_p);
+                    self.ct_x = SVector::<f64, 5>::new(x4[0], x4[1], x4[2], x4[3], 0.0);
                     self.ct_p = SMatrix::zeros();
-                    self.ct_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&self.cv_p);
+                    self.ct_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&p4);
                     self.ct_p[(4, 4)] = INIT_TURN_STD_RADPS * INIT_TURN_STD_RADPS;
                 }
                 (M_CV, _) => {
-                    // From CP: the object (nearly) stopped; keep own heading, speed to ~0.
-                    self.cv_x[0] = self.cp_x[0];
-                    self.cv_x[1] = self.cp_x[1];
-                    self.cv_x[2] = 0.0;
+                    // From CP: the object (nearly) stopped; velocity ~0 with 1 m/s σ.
+                    self.cv_x = SVector::<f64, 4>::new(self.cp_x[0], self.cp_x[1], 0.0, 0.0);
                     self.cv_p = SMatrix::zeros();
                     self.cv_p.fixed_view_mut::<2, 2>(0, 0).copy_from(&self.cp_p);
                     self.cv_p[(2, 2)] = 1.0;
@@ -473,7 +553,7 @@ impl Bank {
         let (m, v, var) = if self.mu[M_CT] > self.mu[M_CV] {
             (M_CT, self.ct_x[2], self.ct_p[(2, 2)])
         } else {
-            (M_CV, self.cv_x[2], self.cv_p[(2, 2)])
+            (M_CV, self.cv_speed(), self.cv_speed_var())
         };
         if v > v_min.max(3.0 * var.max(0.0).sqrt()) {
             m
@@ -488,7 +568,7 @@ impl Bank {
             M_CP => (
                 self.cp_x[0],
                 self.cp_x[1],
-                self.cv_x[3],
+                self.cv_heading(),
                 0.0,
                 0.0,
                 MotionModel::ConstantPosition,
@@ -496,8 +576,8 @@ impl Bank {
             M_CV => (
                 self.cv_x[0],
                 self.cv_x[1],
-                self.cv_x[3],
-                self.cv_x[2],
+                self.cv_heading(),
+                self.cv_speed(),
                 0.0,
                 MotionModel::ConstantVelocity,
             ),
