@@ -19,6 +19,8 @@ struct Run {
     states: Vec<ControllerState>,
     truths: Vec<Truth>,
     outputs: Vec<EstimatorOutput>,
+    /// Model probabilities and CT turn rate (value, σ) of the first published track.
+    mus: Vec<Option<([f64; 3], (f64, f64))>>,
     statuses: Vec<EstimatorStatus>,
     setup: EstimatorSetup,
 }
@@ -58,6 +60,12 @@ fn run(
     if let Some(v) = envf("DIAG_CV_ACCEL") {
         setup.params.tracker.cv_accel_psd = v;
     }
+    if let Some(v) = envf("DIAG_CT_TURN") {
+        setup.params.tracker.ct_turn_psd = v;
+    }
+    if let Some(v) = envf("DIAG_CT_ACCEL") {
+        setup.params.tracker.ct_accel_psd = v;
+    }
     if let Some(v) = envf("DIAG_CV_HEADING") {
         setup.params.tracker.cv_heading_psd = v;
     }
@@ -68,6 +76,7 @@ fn run(
         states: Vec::with_capacity(n),
         truths: Vec::with_capacity(n),
         outputs: Vec::with_capacity(n),
+        mus: Vec::with_capacity(n),
         statuses: Vec::with_capacity(n),
         setup,
     };
@@ -80,6 +89,12 @@ fn run(
         let st = est.step(&f, &mut out);
         r.statuses.push(st);
         r.outputs.push(out);
+        r.mus.push(out.tracks.tracks().first().and_then(|t| {
+            Some((
+                est.tracker().model_probabilities(t.id)?,
+                est.tracker().ct_turn_rate(t.id)?,
+            ))
+        }));
         let mut cs = ControllerState {
             tick: f.tick,
             ..Default::default()
@@ -834,4 +849,64 @@ fn cv_error_profile() {
 fn speed_heading_max(r: &Run) -> (f64, f64) {
     let cv = r.eval().tracking.cv;
     (cv.speed_error_max_mps, cv.heading_error_max_rad)
+}
+
+/// Diagnostic (local): the closed-loop scenario's circling obstacle (speed 2 m/s, 0.15 rad/s,
+/// 25 m beside the road) seen from a truck driving straight: ticks from 2 s of observation
+/// on that are not reported as turning.
+#[test]
+#[ignore]
+fn ct_profile() {
+    let v: f64 = std::env::var("DIAG_TRUCK_V").map_or(5.0, |s| s.parse().unwrap());
+    for seed in seeds(&[7]) {
+        let mut s = sim(seed, SimTruck::default());
+        s.obstacles = vec![SimObstacle {
+            x: 60.0,
+            y: 25.0,
+            heading: 0.0,
+            speed: 2.0,
+            turn_rate: 0.15,
+            radius: 1.0,
+        }];
+        let cv = std::env::var("DIAG_CV").is_ok();
+        if cv {
+            s.obstacles = vec![cv_obstacle()];
+        }
+        let r = run(s, 30.0, straight(v), |_, _| {});
+        let mut scored = 0;
+        let mut turning = 0;
+        let mut lines = Vec::new();
+        for (k, o) in r.outputs.iter().enumerate() {
+            for t in o.tracks.tracks() {
+                if t.age_s < 2.0 {
+                    continue;
+                }
+                scored += 1;
+                let ob = &r.truths[k].obstacles[0];
+                if t.model == MotionModel::CoordinatedTurn {
+                    turning += 1;
+                }
+                if (cv || t.model != MotionModel::CoordinatedTurn) && k % 5 == 0 {
+                    let (mu, w) = r.mus[k].unwrap_or(([0.0; 3], (0.0, 0.0)));
+                    lines.push(format!(
+                        "  mu {:.3} {:.3} {:.3} ct w {:+.3}±{:.3} id {} age {:.2} {:?} w {:+.3} dh {:+.3} ds {:+.3} d {:.2}",
+                        mu[0], mu[1], mu[2], w.0, w.1,
+                        t.id,
+                        t.age_s,
+                        t.model,
+                        t.turn_rate,
+                        wrap_angle(t.heading - ob.heading),
+                        t.speed - ob.speed,
+                        (t.x - ob.x).hypot(t.y - ob.y)
+                    ));
+                }
+            }
+        }
+        println!("seed {seed}: scored {scored} turning {turning}");
+        if std::env::var("DIAG_TRACE").is_ok() {
+            for l in lines {
+                println!("{l}");
+            }
+        }
+    }
 }

@@ -136,6 +136,22 @@ impl GlobalDetection {
     }
 }
 
+impl GlobalDetection {
+    /// Gradient of [`GlobalDetection::predicted_range_rate`] with respect to the object
+    /// position: `∂(u·v_rel)/∂p = (I − u uᵀ) v_rel / d`, i.e. the line of sight turns by
+    /// the cross-range offset over the distance. Of order `|v_rel| / d` (0.1 1/s for 5 m/s at
+    /// 50 m), so a cross-range error of the 0.5 m of one bearing σ moves the range rate by half
+    /// its σ: a filter that leaves it out reads that as obstacle velocity.
+    pub fn range_rate_position_gradient(&self, px: f64, py: f64, vx: f64, vy: f64) -> (f64, f64) {
+        let dx = px - self.radar_x;
+        let dy = py - self.radar_y;
+        let d = (dx * dx + dy * dy).sqrt().max(1e-3);
+        let (nx, ny) = (-dy / d, dx / d);
+        let vn = nx * (vx - self.radar_vx) + ny * (vy - self.radar_vy);
+        (nx * vn / d, ny * vn / d)
+    }
+}
+
 /// Floor added to [`GlobalDetection::cov_sensor`] per axis [m²] (the uncorrelated part of the
 /// ego position error, about 0.1 m).
 pub const SENSOR_COV_FLOOR_M2: f64 = 0.01;

@@ -56,6 +56,11 @@ pub const REACQUIRE_SPEED_MPS: f64 = 2.0;
 /// Coordinated turn is reported only while its turn rate exceeds this many σ (see
 /// `Bank::reported`).
 pub const CT_REPORT_SIGMAS: f64 = 3.0;
+/// Coordinated turn is also reported, whatever its turn rate's σ, once its probability
+/// reaches this (see `Bank::reported`). On the straight movers of the estimator tests it stays
+/// under 0.75 (seeds 1..11); on a 2 m/s, 0.15 rad/s circle it passes 0.8 about 1 s before
+/// the turn rate is 3σ away from zero.
+pub const CT_REPORT_MU: f64 = 0.8;
 /// Longest prediction sub-step [s].
 const MAX_STEP_S: f64 = 0.05;
 
@@ -220,7 +225,11 @@ fn kf_update<const N: usize>(
 
 impl Bank {
     fn from_fit(f: &CandidateFit) -> Self {
-        if let Some(b) = f.ls.and_then(|(x, p)| Self::from_ls(&x, &p)) {
+        // The fit's heading is that of the middle of its window (about half the window before
+        // `t_s`); under a turn `ω` the heading at `t_s` is `ψ + ω τ`.
+        let tau = 0.5 * (f.t_s - f.first_t_s).max(0.0);
+        if let Some(mut b) = f.ls.and_then(|(x, p)| Self::from_ls(&x, &p)) {
+            b.correlate_turn(tau);
             return b;
         }
         let speed = f.speed();
@@ -283,6 +292,21 @@ impl Bank {
         b.ct_p.fixed_view_mut::<4, 4>(0, 0).copy_from(&pp);
         b.ct_p[(4, 4)] = INIT_TURN_STD_RADPS * INIT_TURN_STD_RADPS;
         Some(b)
+    }
+
+    /// The coordinated-turn filter's start covariance for a heading that was fitted `tau`
+    /// seconds before the state's time without a turn: heading `ψ + ω τ`, so
+    /// `var ψ += τ² σ_ω²` and `cov(ψ, ω) = τ σ_ω²`. Without it the filter starts with an
+    /// over-confident heading and has to learn the turn rate against it, which delayed the
+    /// recognition of a turn by about 1 s.
+    fn correlate_turn(&mut self, tau: f64) {
+        if !(tau.is_finite() && tau > 0.0) {
+            return;
+        }
+        let sw2 = self.ct_p[(4, 4)];
+        self.ct_p[(3, 3)] += tau * tau * sw2;
+        self.ct_p[(3, 4)] += tau * sw2;
+        self.ct_p[(4, 3)] += tau * sw2;
     }
 
     /// Speed of the CV filter, `|(Ẋ, Ẏ)|`.
@@ -433,6 +457,9 @@ impl Bank {
             let mut h = SMatrix::<f64, 3, 4>::zeros();
             h[(0, 0)] = 1.0;
             h[(1, 1)] = 1.0;
+            let (gx, gy) = g.range_rate_position_gradient(x[0], x[1], x[2], x[3]);
+            h[(2, 0)] = gx;
+            h[(2, 1)] = gy;
             h[(2, 2)] = ux;
             h[(2, 3)] = uy;
             if let Some(l) = kf_update(&mut self.cv_x, &mut self.cv_p, innov, h, r) {
@@ -448,6 +475,9 @@ impl Bank {
             let mut h = SMatrix::<f64, 3, 5>::zeros();
             h[(0, 0)] = 1.0;
             h[(1, 1)] = 1.0;
+            let (gx, gy) = g.range_rate_position_gradient(x[0], x[1], x[2] * c, x[2] * s);
+            h[(2, 0)] = gx;
+            h[(2, 1)] = gy;
             h[(2, 2)] = ux * c + uy * s;
             h[(2, 3)] = x[2] * (-ux * s + uy * c);
             if let Some(l) = kf_update(&mut self.ct_x, &mut self.ct_p, innov, h, r) {
@@ -534,7 +564,7 @@ impl Bank {
     /// keeps moving.
     ///
     /// Likewise coordinated turn is reported only while its turn rate is significant
-    /// (`|ω| >` [`CT_REPORT_SIGMAS`]` σ_ω`) or constant speed has become implausible (`μ_CV <` [`MU_RESEED`]·10):
+    /// (`|ω| >` [`CT_REPORT_SIGMAS`]` σ_ω`) or its probability has reached [`CT_REPORT_MU`]:
     /// early in a track a CT filter explains the initial heading error of the least-squares
     /// fit by a spurious turn, which bends its 4 s prediction by metres.
     fn reported(&self, v_min: f64) -> usize {
@@ -542,7 +572,7 @@ impl Bank {
         if b == M_CT {
             let w = self.ct_x[4];
             let sw = self.ct_p[(4, 4)].max(0.0).sqrt();
-            if w.abs() <= CT_REPORT_SIGMAS * sw && self.mu[M_CV] >= 10.0 * MU_RESEED {
+            if w.abs() <= CT_REPORT_SIGMAS * sw && self.mu[M_CT] < CT_REPORT_MU {
                 return M_CV;
             }
             return b;
@@ -648,6 +678,14 @@ impl Tracker {
             .iter()
             .find(|s| s.status != TrackStatus::Deleted && s.id == id)
             .map(|s| s.bank.mu)
+    }
+
+    /// Turn rate of the coordinated-turn filter of track `id` and its σ (diagnostics).
+    pub fn ct_turn_rate(&self, id: u32) -> Option<(f64, f64)> {
+        self.slots
+            .iter()
+            .find(|s| s.status != TrackStatus::Deleted && s.id == id)
+            .map(|s| (s.bank.ct_x[4], s.bank.ct_p[(4, 4)].max(0.0).sqrt()))
     }
 
     /// The transform from the frame the detections are given in (the tracker's frame) to the
