@@ -15,12 +15,15 @@ use ipc_types::{
 
 const PERIOD_NS: u64 = 20_000_000;
 
+/// Model probabilities and the CT turn rate (value, σ) of a track.
+type ModelState = ([f64; 3], (f64, f64));
+
 struct Run {
     states: Vec<ControllerState>,
     truths: Vec<Truth>,
     outputs: Vec<EstimatorOutput>,
     /// Model probabilities and CT turn rate (value, σ) of the first published track.
-    mus: Vec<Option<([f64; 3], (f64, f64))>>,
+    mus: Vec<Option<ModelState>>,
     statuses: Vec<EstimatorStatus>,
     setup: EstimatorSetup,
 }
