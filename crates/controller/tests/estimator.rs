@@ -260,6 +260,7 @@ fn static_obstacles_mapped_once() {
             e.centre_error_max_m,
             last.map.version
         );
+        println!("  {:?}", last.counters);
         for o in static_field() {
             let d = last
                 .map

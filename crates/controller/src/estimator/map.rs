@@ -183,6 +183,26 @@ impl CandidateFit {
     }
 }
 
+/// Whether a candidate's fitted velocity is significantly different from zero, and its
+/// speed. From the weighted least squares ([`CandidateFit::ls`]) when it is determined: its
+/// velocity covariance is the full 2×2 one (cross-range σ from the bearing noise, radial σ
+/// from the range rates), so `vᵀ P_v⁻¹ v > χ²` tests the motion in both directions with the
+/// right spread. The position-only fit's isotropic variance (the mean of the radial and
+/// cross-range variances) made a static obstacle 55 m away look moving at 0.5–1 m/s after
+/// its 16 detections (cross-range velocity σ 0.6 m/s) and sent it to the tracker instead of
+/// the map.
+fn motion_test(fit: &CandidateFit, ls: Option<&(Vector4<f64>, Matrix4<f64>)>) -> (bool, f64) {
+    let Some((x, p)) = ls else {
+        return (fit.significant(), fit.speed());
+    };
+    let v = Vector2::new(x[2], x[3]);
+    let pv = p.fixed_view::<2, 2>(2, 2).into_owned();
+    let d2 = pv
+        .try_inverse()
+        .map_or(0.0, |pi| (v.transpose() * pi * v)[(0, 0)]);
+    (d2.is_finite() && d2 > MOTION_CHI2, v.norm())
+}
+
 #[derive(Debug, Clone, Copy, Default)]
 struct Candidate {
     active: bool,
@@ -559,22 +579,20 @@ impl MapBuilder {
                 continue;
             }
             let fit = c.fit;
+            let ls = c.ls.at(fit.t_s);
+            let (significant, speed) = motion_test(&fit, ls.as_ref());
             let rr_moving = c.moving_votes >= self.p.moving_votes;
-            let fit_moving = fit.significant() && fit.speed() > self.moving_speed_min_mps;
+            let fit_moving = significant && speed > self.moving_speed_min_mps;
             if (rr_moving || fit_moving) && c.hits >= self.track_confirm_hits {
                 if handed < to_tracker.len() {
-                    to_tracker[handed] = CandidateFit {
-                        ls: c.ls.at(fit.t_s),
-                        ..fit
-                    };
+                    to_tracker[handed] = CandidateFit { ls, ..fit };
                     handed += 1;
                     self.counters.to_tracker += 1;
                     self.candidates[ci].active = false;
                 }
                 continue;
             }
-            let looks_moving =
-                rr_moving || (fit.significant() && fit.speed() > self.p.static_speed_max_mps);
+            let looks_moving = rr_moving || (significant && speed > self.p.static_speed_max_mps);
             let static_ok = !looks_moving
                 && c.hits >= self.p.confirm_hits
                 && c.last_t - c.first_t >= self.p.confirm_min_age_s;
