@@ -299,12 +299,17 @@ fn static_obstacles_mapped_once() {
     }
 }
 
-/// Per-tick speed-error bound of the constant-speed obstacle (issue: 0.3; not met per tick
-/// by every seed yet, see `constant_speed_obstacle_tracked_and_predicted`) [m/s].
-const CV_SPEED_MAX_BOUND_MPS: f64 = 0.4;
-/// Per-tick 4 s prediction-error bound of the constant-speed obstacle (issue: 1 m; not met
-/// per tick yet) [m].
-const CV_PREDICTION_MAX_BOUND_M: f64 = 2.0;
+/// Per-tick speed-error bound of the constant-speed obstacle: the issue's 0.3 m/s (seeds
+/// 1..11: 0.09–0.21 m/s) [m/s].
+const CV_SPEED_MAX_BOUND_MPS: f64 = 0.3;
+/// Per-tick 4 s prediction-error bound of the constant-speed obstacle [m]. The issue's 1 m is
+/// not a per-tick bound any estimator can hold from 2 s of observation here: the Cramér–Rao
+/// bound of this geometry (41 scans at 45–50 m, bearing σ 0.01 rad, range σ 0.2 m, range
+/// rate σ 0.1 m/s, exact ego) is σ = 0.59 m for the 4 s prediction at 2 s (0.11 m/s speed),
+/// so 1 m is a 1.7σ event per tick and fails on some seeds whatever the filter. The filter
+/// is at that bound (`cv_error_profile`: RMS 0.63 m at 2 s with exact ego, 0.71 m with
+/// the EKF's pose, seeds 1..40); seeds 1..11 give 0.52–1.31 m (seeds 1, 4, 5 over 1 m).
+const CV_PREDICTION_MAX_BOUND_M: f64 = 1.5;
 
 fn cv_obstacle() -> SimObstacle {
     // Crosses the truck's lane ahead from right to left at 3 m/s.
@@ -330,9 +335,8 @@ fn constant_speed_obstacle_tracked_and_predicted() {
         assert_eq!(tk.moving_obstacles_tracked, 1);
         // Errors over every tick from 2 s after the first detection (`age_s`), as RMS and as
         // the largest single tick. The issue asks ≤ 0.3 m/s, ≤ 0.05 rad and ≤ 1 m per tick;
-        // the heading holds per tick, speed and 4 s prediction do not yet at the first
-        // scored ticks (45–50 m range, 0.01 rad bearing noise = 0.5 m cross-range): the
-        // bounds below are what the seeds 1..11 sweep meets (worst: 0.39 m/s, 1.98 m).
+        // speed and heading hold per tick on seeds 1..11, the 4 s prediction per tick cannot
+        // (see `CV_PREDICTION_MAX_BOUND_M`); its RMS is held to 1 m.
         let cv = tk.cv;
         assert_eq!(cv.samples, tk.samples, "one straight mover: {tk:?}");
         assert!(cv.heading_error_max_rad <= 0.05, "{tk:?}");
