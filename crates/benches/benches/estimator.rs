@@ -146,9 +146,12 @@ fn map_bench(c: &mut Criterion) {
         .collect();
     let mut buf = [CandidateFit::default(); MAX_MAP_CANDIDATES];
     let mut t = 0.0;
-    // Two batches of 25: the candidate list holds MAX_MAP_CANDIDATES (32) at a time.
+    // Two batches of 25: the candidate list holds MAX_MAP_CANDIDATES (32) at a time. Each
+    // batch is scanned long enough for confirmation (`confirm_min_age_s` and `confirm_hits`).
+    let scans =
+        ((e.map.confirm_min_age_s / 0.05).ceil() as usize + 2).max(e.map.confirm_hits as usize + 1);
     for batch in obstacles.chunks(25) {
-        for _ in 0..12 {
+        for _ in 0..scans {
             for &(x, y) in batch {
                 let g = det_of(x, y, 1.0, t);
                 match map.gate(&g) {
