@@ -760,7 +760,22 @@ fn cv_error_profile() {
             seed,
         );
         s.obstacles = vec![cv_obstacle(), SimObstacle::fixed(30.0, 8.0, 1.0)];
-        let r = run(s, 14.0, straight(3.0), |_, _| {});
+        // DIAG_FAR: the closed-loop scenario's crossing vehicle, first seen at 80 m;
+        // DIAG_SWERVE: the truck weaves (curvature amplitude in 1/m) as around obstacles.
+        let far = std::env::var("DIAG_FAR").is_ok();
+        let swerve: f64 = std::env::var("DIAG_SWERVE").map_or(0.0, |v| v.parse().unwrap());
+        let (dur, vt) = if far { (22.0, 6.0) } else { (14.0, 3.0) };
+        if far {
+            s.obstacles[0] = SimObstacle {
+                x: 125.0,
+                y: -40.0,
+                heading: core::f64::consts::FRAC_PI_2,
+                speed: 3.0,
+                turn_rate: 0.0,
+                radius: 1.0,
+            };
+        }
+        let r = run(s, dur, move |t| (vt, swerve * (0.6 * t).sin()), |_, _| {});
         let mut rows = Vec::new();
         let mut maxp = (0.0f64, 0.0f64, 0.0f64);
         for (k, o) in r.outputs.iter().enumerate() {
