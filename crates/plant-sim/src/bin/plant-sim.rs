@@ -108,6 +108,12 @@ fn run(args: &Args) -> Result<(), String> {
             } else {
                 c.wait_tick(plant.sim_time_ns(), Duration::from_secs(30))?;
             }
+            // The iceoryx2 actuation service is not used in this mode, but the controller
+            // still publishes on it (and blocks once this queue is full, after 1024 ticks).
+            while actuation
+                .recv_into(&mut cmd)
+                .map_err(|_| "actuation service gone")?
+            {}
             c.ecu
                 .command(plant.sim_time_ns())
                 .map(|cc| cc.to_actuation(ipc_types::Header::default(), k))
