@@ -8,12 +8,13 @@ fn run(kind: &str) -> serde_json::Value {
     let out = out_dir(&format!("tracking-{kind}"));
     std::fs::create_dir_all(&out).unwrap();
     let text = std::fs::read_to_string(scenario("two_obstacles")).unwrap();
-    assert!(
-        !text.contains("[controller]"),
-        "two_obstacles.toml has its own [controller] table: set the kind there instead"
-    );
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("kind = "))
+        .expect("two_obstacles.toml sets [controller] kind");
     let file = out.join("two_obstacles.toml");
-    std::fs::write(&file, format!("{text}\n[controller]\nkind = \"{kind}\"\n")).unwrap();
+    let text = text.replace(line, &format!("kind = \"{kind}\""));
+    std::fs::write(&file, text).unwrap();
     let o = truck_sim(
         &[
             "run",
