@@ -1,10 +1,6 @@
-//! Issue 5 through the three processes: the moving-obstacle scenarios, at their own seed and
-//! method, reach the goal without collision, keep the MPC's moving-obstacle margin, and the
+//! Issue 5 through the three processes: every moving-obstacle scenario, at its own seed and
+//! method, reaches the goal without collision, keeps the MPC's moving-obstacle margin, and the
 //! `methodN` scenarios really engage Method N (report.json `controller.method_ticks`).
-//!
-//! Not here: `method4` (Method 4 forced). With the planner's current paths it collides at seed 7:
-//! the time-varying planes, built from the previous solution, push the truck away from the
-//! diagonal crosser in the crosser's own direction of travel, and it is caught (issue 5 note).
 use std::time::Duration;
 use tests::*;
 
@@ -40,6 +36,7 @@ fn moving_obstacle_scenarios_reach_the_goal_with_the_margin() {
         ("method1", Some(1)),
         ("method2", Some(2)),
         ("method3", Some(3)),
+        ("method4", Some(4)),
     ] {
         let r = run(name);
         let ticks = &r["controller"]["method_ticks"];

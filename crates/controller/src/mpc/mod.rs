@@ -859,7 +859,13 @@ impl LowLevelMpc {
 
     /// Input guess (shifted previous solution or the reference), roll-out and (A, B, d) per step.
     fn linearise(&mut self, x0: &State, time_s: f64) {
-        let shift = if self.prev_valid {
+        // Standing while the path wants motion: linearising about the previous (standing) plan
+        // keeps the model at the standstill kink of the resistances (4.7), where it predicts
+        // that only a large vRef moves the truck, and the plan stays standing tick after tick.
+        // The reference inputs are the guess then.
+        let want_motion = (1..=self.n).any(|k| self.refs[k].speed > 2.0 * STANDING_SPEED_MPS);
+        let standing = x0[ix::V].abs() < STANDING_SPEED_MPS;
+        let shift = if self.prev_valid && !(standing && want_motion) {
             (time_s - self.prev_time) / self.h
         } else {
             f64::INFINITY
@@ -1548,7 +1554,7 @@ impl LowLevelMpc {
         let n_static = self.n_static;
         for (o, &(ox, oy, r)) in static_sel.iter().enumerate().take(n_static) {
             for k in 1..=n {
-                self.push_obstacle_hyperplane(k, 1 + o, ox, oy, r);
+                self.push_obstacle_hyperplane(k, 1 + o, ox, oy, r, None);
             }
         }
         // Moving obstacles by their methods.
@@ -1589,7 +1595,14 @@ impl LowLevelMpc {
                 });
                 match plane {
                     Some(pl) => self.push_plane_row(k, slack, pl.nx, pl.ny, pl.c, None),
-                    None => self.push_obstacle_hyperplane(k, slack, ox, oy, slot.radius),
+                    None => {
+                        // Method 4 proper only: the fall-back steps of Methods 1–3 keep the
+                        // plain (4.9)–(4.14) plane.
+                        let moving = slot.track.speed.abs() >= STANDING_SPEED_MPS
+                            && slot.method == Some(Method::TimeVarying);
+                        let oh = moving.then_some(oh);
+                        self.push_obstacle_hyperplane(k, slack, ox, oy, slot.radius, oh)
+                    }
                 }
             }
         }
@@ -1642,7 +1655,20 @@ impl LowLevelMpc {
     }
 
     /// (4.9)–(4.14) for the footprint circle nearest the obstacle at the linearisation point.
-    fn push_obstacle_hyperplane(&mut self, k: usize, slack: usize, ox: f64, oy: f64, r: f64) {
+    /// The single hyperplane (4.9)–(4.14) between the truck at step k and the circle (ox, oy, r).
+    /// For a moving obstacle (`heading` given) the plane must not push the truck along the
+    /// obstacle's direction of travel, where the obstacle follows it (Method 4 against a
+    /// diagonal crosser fled ahead of it and was caught): that component of the normal is
+    /// removed, so the plane separates the truck sideways from the obstacle's track.
+    fn push_obstacle_hyperplane(
+        &mut self,
+        k: usize,
+        slack: usize,
+        ox: f64,
+        oy: f64,
+        r: f64,
+        heading: Option<f64>,
+    ) {
         let mut best = 0;
         let mut best_d2 = f64::INFINITY;
         for c in 0..self.n_circles {
@@ -1660,7 +1686,26 @@ impl LowLevelMpc {
         let xb = self.xbar[k];
         let p = self.circle_at_lin(k, best);
         let plane = match static_hyperplane(p.0, p.1, ox, oy, r) {
-            Some(pl) => pl,
+            Some(pl) => match heading {
+                Some(h) => {
+                    let (hs, hc) = h.sin_cos();
+                    // n points from the truck to the obstacle; the truck is pushed along −n.
+                    let a = pl.nx * hc + pl.ny * hs;
+                    let (mx, my) = (pl.nx - a * hc, pl.ny - a * hs);
+                    let norm = mx.hypot(my);
+                    if a < 0.0 && norm > 1e-6 {
+                        let (nx, ny) = (mx / norm, my / norm);
+                        obstacles::HalfPlane {
+                            nx,
+                            ny,
+                            c: nx * ox + ny * oy - r,
+                        }
+                    } else {
+                        pl
+                    }
+                }
+                None => pl,
+            },
             None => {
                 // Centre on the obstacle's centre: push straight back along the heading.
                 let (s, c) = xb[ix::PSI].sin_cos();
