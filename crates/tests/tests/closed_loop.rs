@@ -1,4 +1,4 @@
-//! The README's main job, end to end: three processes, the straight scenario reaches its goal.
+//! End to end through the three processes: the straight scenario reaches its goal.
 use std::time::Duration;
 use tests::*;
 
