@@ -74,6 +74,27 @@ pub fn report(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).expect("report.json is JSON")
 }
 
+/// `truck-sim run FILE --out DIR` (lockstep, 600 s watchdog); asserts that the run completed and
+/// returns its report.
+pub fn run_report(file: &Path, out: &Path) -> serde_json::Value {
+    let o = truck_sim(
+        &[
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_secs(600),
+    );
+    assert!(
+        o.status.success(),
+        "{}: {}",
+        file.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    report(out)
+}
+
 /// The direct children of process `pid` (Linux /proc).
 pub fn children(pid: u32) -> Vec<u32> {
     let path = format!("/proc/{pid}/task/{pid}/children");

@@ -1,26 +1,10 @@
 //! Issue 5 through the three processes: every moving-obstacle scenario, at its own seed and
 //! method, reaches the goal without collision, keeps the MPC's moving-obstacle margin, and the
 //! `methodN` scenarios really engage Method N (report.json `controller.method_ticks`).
-use std::time::Duration;
 use tests::*;
 
 fn run(name: &str) -> serde_json::Value {
-    let out = out_dir(&format!("mpc-{name}"));
-    let o = truck_sim(
-        &[
-            "run",
-            scenario(name).to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        Duration::from_secs(600),
-    );
-    assert!(
-        o.status.success(),
-        "{name}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    report(&out)
+    run_report(&scenario(name), &out_dir(&format!("mpc-{name}")))
 }
 
 #[test]

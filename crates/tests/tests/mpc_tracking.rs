@@ -1,7 +1,6 @@
 //! Issue 5's tracking criterion through the three processes: on `two_obstacles` the low-level MPC
 //! follows the planned path with at most 0.3 m lateral RMS and at most half of the pure-pursuit
 //! baseline's, on the same scenario and seed.
-use std::time::Duration;
 use tests::*;
 
 fn run(kind: &str) -> serde_json::Value {
@@ -15,21 +14,7 @@ fn run(kind: &str) -> serde_json::Value {
     let file = out.join("two_obstacles.toml");
     let text = text.replace(line, &format!("kind = \"{kind}\""));
     std::fs::write(&file, text).unwrap();
-    let o = truck_sim(
-        &[
-            "run",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        Duration::from_secs(600),
-    );
-    assert!(
-        o.status.success(),
-        "{kind}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    report(&out)
+    run_report(&file, &out)
 }
 
 #[test]

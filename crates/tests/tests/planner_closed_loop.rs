@@ -1,26 +1,10 @@
 //! Issue 4 in closed loop with the baseline controller: the six planner scenarios reach their
 //! goals without collision, the obstacles being found by the radar during the run and the
 //! planner re-planning where they cut the path.
-use std::time::Duration;
 use tests::*;
 
 fn run(name: &str) -> serde_json::Value {
-    let out = out_dir(&format!("plan-{name}"));
-    let o = truck_sim(
-        &[
-            "run",
-            scenario(name).to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        Duration::from_secs(600),
-    );
-    assert!(
-        o.status.success(),
-        "{name}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    report(&out)
+    run_report(&scenario(name), &out_dir(&format!("plan-{name}")))
 }
 
 #[test]

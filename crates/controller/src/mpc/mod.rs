@@ -77,7 +77,9 @@ pub mod qp;
 pub mod reference;
 
 use crate::mpc::model::{iu, ix, Input, MatA, MatB, State, TruckModel, NX};
-use crate::mpc::obstacles::{predict, static_hyperplane, tangent_plane, yield_plane};
+use crate::mpc::obstacles::{
+    predict, static_hyperplane, tangent_plane, without_push_along, yield_plane,
+};
 use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpResult, QpStatus};
 use crate::mpc::reference::{PathCache, RefPoint};
 use config::controller::MovingObstacleMethod;
@@ -947,12 +949,12 @@ impl LowLevelMpc {
     fn reference_near_static(&self) -> bool {
         let nc = self.p.footprint_circles.min(MAX_CIRCLES);
         for &(ox, oy, r) in &self.static_sel[..self.n_static] {
-            let reach = r + self.p.avoid_buffer_m;
+            let reach2 = (r + self.p.avoid_buffer_m).powi(2);
             for k in 0..=self.n {
                 let rk = &self.refs[k];
                 for i in 0..nc {
                     let (cx, cy) = self.circle_at_ref(rk, i);
-                    if (cx - ox).hypot(cy - oy) < reach {
+                    if (cx - ox).powi(2) + (cy - oy).powi(2) < reach2 {
                         return true;
                     }
                 }
@@ -1687,23 +1689,7 @@ impl LowLevelMpc {
         let p = self.circle_at_lin(k, best);
         let plane = match static_hyperplane(p.0, p.1, ox, oy, r) {
             Some(pl) => match heading {
-                Some(h) => {
-                    let (hs, hc) = h.sin_cos();
-                    // n points from the truck to the obstacle; the truck is pushed along −n.
-                    let a = pl.nx * hc + pl.ny * hs;
-                    let (mx, my) = (pl.nx - a * hc, pl.ny - a * hs);
-                    let norm = mx.hypot(my);
-                    if a < 0.0 && norm > 1e-6 {
-                        let (nx, ny) = (mx / norm, my / norm);
-                        obstacles::HalfPlane {
-                            nx,
-                            ny,
-                            c: nx * ox + ny * oy - r,
-                        }
-                    } else {
-                        pl
-                    }
-                }
+                Some(h) => without_push_along(pl, (ox, oy), r, h),
                 None => pl,
             },
             None => {

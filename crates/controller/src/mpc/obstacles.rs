@@ -162,6 +162,28 @@ pub fn tangent_plane(
     plane_through(p1, t, c)
 }
 
+/// The plane `pl` tangent to the circle (c, r), turned so that it no longer pushes the allowed
+/// side along `heading` (the obstacle's direction of travel, where it would follow the truck):
+/// the normal's component along the heading is removed when the plane pushes that way. Planes
+/// that push against the travel, or straight across it, are returned unchanged.
+pub fn without_push_along(pl: HalfPlane, c: (f64, f64), r: f64, heading: f64) -> HalfPlane {
+    let (hs, hc) = heading.sin_cos();
+    // The normal points into the forbidden side: the allowed side is pushed along −n.
+    let a = pl.nx * hc + pl.ny * hs;
+    let (mx, my) = (pl.nx - a * hc, pl.ny - a * hs);
+    let norm = mx.hypot(my);
+    if a < 0.0 && norm > 1e-6 {
+        let (nx, ny) = (mx / norm, my / norm);
+        HalfPlane {
+            nx,
+            ny,
+            c: nx * c.0 + ny * c.1 - r,
+        }
+    } else {
+        pl
+    }
+}
+
 /// Method 2: the plane along the obstacle's direction of motion, tangent to its forbidden circle
 /// on the side `side` (+1: left of the motion, −1: right), the truck's side.
 pub fn yield_plane(c: (f64, f64), r: f64, heading: f64, side: f64) -> Option<HalfPlane> {
@@ -245,6 +267,21 @@ mod tests {
         assert_eq!((p.nx, p.ny), (0.0, -1.0));
         assert!((p.c - 8.0).abs() < 1e-12);
         assert!(static_hyperplane(1.0, 1.0, 1.0, 1.0, 2.0).is_none());
+    }
+
+    #[test]
+    fn without_push_along_removes_only_the_push_along_the_travel() {
+        // Obstacle at (10, 0) r 2, truck at the origin: the plane pushes the truck towards −X.
+        let pl = static_hyperplane(0.0, 0.0, 10.0, 0.0, 2.0).unwrap();
+        // Moving diagonally towards the truck: pushed along its travel → turned across it.
+        let h = 0.75 * std::f64::consts::PI;
+        let q = without_push_along(pl, (10.0, 0.0), 2.0, h);
+        assert!((q.nx * h.cos() + q.ny * h.sin()).abs() < 1e-9, "{q:?}");
+        assert!((q.nx.hypot(q.ny) - 1.0).abs() < 1e-9);
+        assert!((q.violation(10.0, 0.0) - 2.0).abs() < 1e-9);
+        // Moving towards +X (away): unchanged.
+        let q = without_push_along(pl, (10.0, 0.0), 2.0, 0.0);
+        assert_eq!((q.nx, q.ny, q.c), (pl.nx, pl.ny, pl.c));
     }
 
     #[test]
