@@ -76,7 +76,7 @@ fn run(c: &mut Criterion, group: &str, budget_ms: Option<f64>) {
         });
         if let Some(r) = last {
             println!(
-                "{group}/{name}: max {:.1} ms; last: status {:?} source {:?} iterations {} objective {:.2} step {:.2e} kkt {:.2e} out_of_time {}",
+                "{group}/{name}: max {:.1} ms; last: status {:?} source {:?} iterations {} objective {:.2} step {:.2e} kkt {:.2e} out_of_time {}; split: search {:.1} ms, qp {:.1} ms, build {:.1} ms, intervals {}",
                 worst.as_secs_f64() * 1e3,
                 r.status,
                 r.source,
@@ -84,7 +84,11 @@ fn run(c: &mut Criterion, group: &str, budget_ms: Option<f64>) {
                 r.objective,
                 r.step_norm,
                 r.kkt_residual,
-                r.out_of_time
+                r.out_of_time,
+                r.search_time.as_secs_f64() * 1e3,
+                r.qp_time.as_secs_f64() * 1e3,
+                r.build_time.as_secs_f64() * 1e3,
+                r.intervals
             );
         }
     }

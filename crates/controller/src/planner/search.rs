@@ -12,8 +12,10 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::f64::consts::PI;
 
-/// Coarsening of the heuristic's grid against the search grid.
-const HK: usize = 2;
+/// Coarsening of the heuristic's grid against the search grid. 1: the heuristic's cells are the
+/// search's (with 2 the 1.5-cell optimism of [`HybridAStar::h`] blurred a 0.5 m asymmetry
+/// around `one_obstacle`'s obstacle, and the search took the longer side).
+const HK: usize = 1;
 
 /// A constant-curvature piece of a path.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,12 +116,16 @@ pub struct HybridAStar {
     nx: usize,
     ny: usize,
     stamp: Vec<u32>,
-    best: Vec<f32>,
+    /// Node holding each (cell, heading bin) in the current search (valid where `stamp` is
+    /// current): its cost is the node's own exact `g` (an f32 copy of `g` rounded by more than
+    /// the staleness tolerance and dropped live nodes).
+    best: Vec<u32>,
     gen: u32,
-    hgrid: Vec<f32>,
+    hgrid: Vec<f64>,
     hnx: usize,
     hny: usize,
-    /// Clearance of each cell centre to the nearest obstacle boundary [m].
+    /// Clearance of each cell centre to the nearest obstacle boundary [m], capped at the
+    /// largest value any test compares it with (see [`Self::build_field`]).
     dfield: Vec<f32>,
     nodes: Vec<Node>,
     open: BinaryHeap<Open>,
@@ -137,7 +143,7 @@ impl HybridAStar {
             nx,
             ny,
             stamp: vec![0; n3],
-            best: vec![0.0; n3],
+            best: vec![0; n3],
             gen: 0,
             hgrid: vec![0.0; nx.div_ceil(HK) * ny.div_ceil(HK)],
             hnx: nx.div_ceil(HK),
@@ -158,16 +164,29 @@ impl HybridAStar {
         Some(ix as usize * self.ny + iy as usize)
     }
 
-    fn build_field(&mut self, obstacles: &[Circle], res: f64) {
-        for ix in 0..self.nx {
-            let cx = self.b.x_min + (ix as f64 + 0.5) * res;
-            for iy in 0..self.ny {
-                let cy = self.b.y_min + (iy as f64 + 0.5) * res;
-                let mut d = f64::INFINITY;
-                for o in obstacles {
-                    d = d.min((cx - o.x).hypot(cy - o.y) - o.r);
+    /// Fills the clearance field. Only whether a cell's clearance reaches a threshold below
+    /// `cap` is ever asked, so each obstacle updates only the cells within `r + cap` of its
+    /// centre and every other cell keeps `cap` (the whole-grid loop over every obstacle took
+    /// milliseconds on the larger maps).
+    fn build_field(&mut self, obstacles: &[Circle], res: f64, cap: f64) {
+        self.dfield.fill(cap as f32);
+        let (nx, ny) = (self.nx as isize, self.ny as isize);
+        for o in obstacles {
+            let reach = o.r + cap;
+            let lo = |c: f64, m: f64| (((c - reach - m) / res - 0.5).floor() as isize).max(0);
+            let hi = |c: f64, m: f64, n: isize| {
+                (((c + reach - m) / res - 0.5).ceil() as isize).min(n - 1)
+            };
+            for ix in lo(o.x, self.b.x_min)..=hi(o.x, self.b.x_min, nx) {
+                let dx = self.b.x_min + (ix as f64 + 0.5) * res - o.x;
+                for iy in lo(o.y, self.b.y_min)..=hi(o.y, self.b.y_min, ny) {
+                    let dy = self.b.y_min + (iy as f64 + 0.5) * res - o.y;
+                    let d = ((dx * dx + dy * dy).sqrt() - o.r) as f32;
+                    let f = &mut self.dfield[ix as usize * self.ny + iy as usize];
+                    if d < *f {
+                        *f = d;
+                    }
                 }
-                self.dfield[ix * self.ny + iy] = d.min(1e6) as f32;
             }
         }
     }
@@ -249,7 +268,7 @@ impl HybridAStar {
     fn heuristic_grid(&mut self, gx: f64, gy: f64, s: &SearchSettings) {
         let res = s.resolution;
         let hres = res * HK as f64;
-        self.hgrid.fill(f32::INFINITY);
+        self.hgrid.fill(f64::INFINITY);
         let grow = s.margin + s.rear_overhang;
         // Cell-centre test, kept optimistic by three quarters of a cell.
         let limit = (grow - 0.75 * hres) as f32;
@@ -262,7 +281,10 @@ impl HybridAStar {
         let (nx, ny) = (self.hnx as isize, self.hny as isize);
         while let Some(Open(d, c)) = self.dij.pop() {
             let c = c as usize;
-            if d > self.hgrid[c] as f64 {
+            // Stale entry (the cell was reached more cheaply since). The distances are kept in
+            // f64: with f32 storage a rounded-up distance let every duplicate entry through
+            // again, 10–18 pops per cell.
+            if d > self.hgrid[c] {
                 continue;
             }
             let ix = (c / self.hny) as isize;
@@ -284,14 +306,14 @@ impl HybridAStar {
                 }
                 let n = jx as usize * self.hny + jy as usize;
                 let nd = d + w * hres;
-                if nd < self.hgrid[n] as f64 {
+                if nd < self.hgrid[n] {
                     let cx = self.b.x_min + (jx as f64 + 0.5) * hres;
                     let cy = self.b.y_min + (jy as f64 + 0.5) * hres;
                     match self.cell(cx, cy, res) {
                         Some(f) if self.dfield[f] >= limit => {}
                         _ => continue,
                     }
-                    self.hgrid[n] = nd as f32;
+                    self.hgrid[n] = nd;
                     self.dij.push(Open(nd, n as u32));
                 }
             }
@@ -301,9 +323,7 @@ impl HybridAStar {
     fn h(&self, x: f64, y: f64, gx: f64, gy: f64, res: f64) -> f64 {
         let e = (x - gx).hypot(y - gy);
         match self.hcell(x, y, res) {
-            Some(c) if self.hgrid[c].is_finite() => {
-                e.max(self.hgrid[c] as f64 - 1.5 * res * HK as f64)
-            }
+            Some(c) if self.hgrid[c].is_finite() => e.max(self.hgrid[c] - 1.5 * res * HK as f64),
             _ => e,
         }
     }
@@ -344,7 +364,10 @@ impl HybridAStar {
         ) {
             return Err(SearchError::GoalBlocked);
         }
-        self.build_field(obstacles, s.resolution);
+        // Largest threshold compared with the field: `free`'s and the heuristic's, plus a metre.
+        let cap =
+            (cover.radius + s.margin + 0.71 * s.resolution).max(s.margin + s.rear_overhang) + 1.0;
+        self.build_field(obstacles, s.resolution, cap);
         self.heuristic_grid(goal.0, goal.1, s);
         self.gen = self.gen.wrapping_add(1);
         if self.gen == 0 {
@@ -381,7 +404,7 @@ impl HybridAStar {
             let Some(k) = key(self, n.x, n.y, n.psi) else {
                 continue;
             };
-            if self.stamp[k] == self.gen && (self.best[k] as f64) < n.g - 1e-6 {
+            if self.stamp[k] == self.gen && self.best[k] != idx {
                 continue;
             }
             expansions += 1;
@@ -466,12 +489,12 @@ impl HybridAStar {
                     // Mild preference for straight and steady steering.
                     g +=
                         s.step * (0.05 * kappa.abs() + 0.3 * (kappa - n.kappa).abs()) / s.max_kappa;
-                    if self.stamp[k2] == self.gen && self.best[k2] as f64 <= g {
+                    if self.stamp[k2] == self.gen && self.nodes[self.best[k2] as usize].g <= g {
                         continue;
                     }
                     self.stamp[k2] = self.gen;
-                    self.best[k2] = g as f32;
                     let id = self.nodes.len() as u32;
+                    self.best[k2] = id;
                     self.nodes.push(Node {
                         x: p.0,
                         y: p.1,
