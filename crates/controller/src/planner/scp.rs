@@ -220,19 +220,30 @@ struct Rows {
 }
 
 impl Rows {
+    /// Appends a row. Zero coefficients are kept: the sparsity pattern must not depend on the
+    /// values, so that consecutive subproblems can update one Clarabel solver in place.
     fn row(&mut self, e: &[(usize, f64)], rhs: f64) -> usize {
         let r = self.b.len();
         for &(c, val) in e {
-            if val != 0.0 {
-                self.ri.push(r);
-                self.ci.push(c);
-                self.v.push(val);
-            }
+            self.ri.push(r);
+            self.ci.push(c);
+            self.v.push(val);
         }
         self.b.push(rhs);
         r
     }
 }
+
+/// Structurally non-zero entries of `∂F/∂x` (row: X, Y, ψ, v): X does not depend on Y, Y not on
+/// X, ψ on neither, v only on v.
+const A_PATTERN: [[bool; 4]; 4] = [
+    [true, false, true, true],
+    [false, true, true, true],
+    [false, false, true, true],
+    [false, false, false, true],
+];
+/// Structurally non-zero entries of `∂F/∂u` (columns a, δ): v does not depend on δ.
+const B_PATTERN: [[bool; 2]; 4] = [[true, true], [true, true], [true, true], [true, false]];
 
 /// Runs SCP from `warm` toward `goal` (`goal[2]` already unwrapped near the warm end heading).
 /// `feasible` is called with each accepted iterate re-simulated from `start` and returns its
@@ -283,6 +294,19 @@ pub fn solve(
     let h_min = 0.02;
     let h_max = 5.0;
 
+    // One Clarabel solver for every subproblem whose sparsity pattern equals the previous one
+    // (updated in place: no new allocation, equilibration, ordering or symbolic factorisation;
+    // the ordering alone cost as much as five numeric factorisations). The rows that depend on
+    // the iterate (obstacle, bound and lateral rows near the path, |v| epigraphs near stops)
+    // are sticky: once a row is in, it stays in for the rest of the solve, so the pattern
+    // settles after a few iterations. A sticky row is a valid linearisation wherever the
+    // iterate moved; far from its obstacle it is inactive.
+    let mut qp: Option<DefaultSolver<f64>> = None;
+    let cvn = s.cover.n;
+    let mut obs_row = vec![false; n * cvn * obs.len()];
+    let mut bound_row = vec![false; n * cvn * 4];
+    let mut lat_row = vec![false; 2 * n];
+    let mut epigraph = vec![false; n + 1];
     let mut settings = DefaultSettings::<f64> {
         verbose: false,
         max_iter: 60,
@@ -323,9 +347,10 @@ pub fn solve(
         q[ih] += s.w_time * n as f64;
         // |v| is linear inside the trust region where the speed cannot change sign; an epigraph
         // variable ν ≥ |v| is used only near stops and changes of direction.
-        let lin_abs: Vec<bool> = (0..=n)
-            .map(|k| cur.nodes[k][3].abs() > ratio * TR_V + 0.05)
-            .collect();
+        for k in 0..=n {
+            epigraph[k] |= cur.nodes[k][3].abs() <= ratio * TR_V + 0.05;
+        }
+        let lin_abs: Vec<bool> = epigraph.iter().map(|&e| !e).collect();
         for k in 0..=n {
             let c = if k == 0 || k == n { 0.5 } else { 1.0 };
             if lin_abs[k] {
@@ -377,16 +402,23 @@ pub fn solve(
                 let mut e: [(usize, f64); 8] = [(0, 0.0); 8];
                 e[0] = (ix(k + 1, i), 1.0);
                 let mut rhs = f[i] - c[i] * hb;
+                let mut ne = 1;
                 for j in 0..4 {
-                    e[1 + j] = (ix(k, j), -a[i][j]);
+                    if A_PATTERN[i][j] {
+                        e[ne] = (ix(k, j), -a[i][j]);
+                        ne += 1;
+                    }
                     rhs -= a[i][j] * xb[j];
                 }
                 for j in 0..2 {
-                    e[5 + j] = (iu(k, j), -b[i][j]);
+                    if B_PATTERN[i][j] {
+                        e[ne] = (iu(k, j), -b[i][j]);
+                        ne += 1;
+                    }
                     rhs -= b[i][j] * ub[j];
                 }
-                e[7] = (ih, -c[i]);
-                eq.row(&e, rhs);
+                e[ne] = (ih, -c[i]);
+                eq.row(&e[..=ne], rhs);
             }
         }
         for i in 0..4 {
@@ -462,12 +494,14 @@ pub fn solve(
                 let d = cv.offsets[j];
                 let (ax, ay) = cv.centre(j, x0[0], x0[1], x0[2]);
                 let (bx, by) = cv.centre(j, x1[0], x1[1], x1[2]);
-                for o in obs {
+                for (oi, o) in obs.iter().enumerate() {
                     let r = o.r + cv.radius + s.margin;
                     let (dist, nx, ny) = chord_dist(ax, ay, bx, by, o);
-                    if dist - r > reach {
+                    let sticky = &mut obs_row[(k * cvn + j) * obs.len() + oi];
+                    if !*sticky && dist - r > reach {
                         continue;
                     }
+                    *sticky = true;
                     for (m, xm) in [(k, x0), (k + 1, x1)] {
                         let (sp, cp) = xm[2].sin_cos();
                         let cx = xm[0] + d * cp;
@@ -495,16 +529,21 @@ pub fn solve(
                 let cx = xm[0] + d * cp;
                 let cy = xm[1] + d * sp;
                 // (axis, sign, limit): sign·c ≤ sign·limit'
-                for (axis, sign, lim) in [
+                for (side, (axis, sign, lim)) in [
                     (0usize, -1.0, b.x_min + rc),
                     (0, 1.0, b.x_max - rc),
                     (1, -1.0, b.y_min + rc),
                     (1, 1.0, b.y_max - rc),
-                ] {
+                ]
+                .into_iter()
+                .enumerate()
+                {
                     let c = if axis == 0 { cx } else { cy };
-                    if sign * (lim - c) > reach {
+                    let sticky = &mut bound_row[(k * cvn + j) * 4 + side];
+                    if !*sticky && sign * (lim - c) > reach {
                         continue;
                     }
+                    *sticky = true;
                     let gpsi = if axis == 0 { -d * sp } else { d * cp };
                     // sign·(c̄ + ∂c (z − z̄)) ≤ sign·lim + σ
                     let cz = xm[axis] + gpsi * xm[2];
@@ -522,15 +561,18 @@ pub fn solve(
             let db = cur.inputs[k][1];
             let td = db.tan() / l;
             let sec2 = 1.0 / (db.cos() * db.cos() * l);
-            for (m, vm) in [(k, x0[3]), (k + 1, x1[3])] {
+            for (side, (m, vm)) in [(k, x0[3]), (k + 1, x1[3])].into_iter().enumerate() {
                 let g = vm * vm * td;
                 let gv = 2.0 * vm * td;
                 let gd = vm * vm * sec2;
-                if g.abs() < 0.3 * s.lateral_max
+                let sticky = &mut lat_row[2 * k + side];
+                if !*sticky
+                    && g.abs() < 0.3 * s.lateral_max
                     && (gv.abs() * ratio * TR_V + gd.abs() * ratio * TR_DELTA) < 0.5 * s.lateral_max
                 {
                     continue;
                 }
+                *sticky = true;
                 let gz = gv * vm + gd * db;
                 for sign in [1.0, -1.0] {
                     le.row(
@@ -569,13 +611,22 @@ pub fn solve(
         ];
         out.build_time += t_build.elapsed();
         let t_qp = Instant::now();
-        let Ok(mut solver) = DefaultSolver::new(&pmat, &q, &amat, &bvec, &cones, settings.clone())
-        else {
+        // Same pattern as the previous subproblem: update in place (Clarabel checks the pattern
+        // and refuses otherwise); else a new solver.
+        let reused = qp.as_mut().is_some_and(|sv| {
+            sv.update_settings(settings.clone()).is_ok()
+                && sv.update_data(&pmat, &q, &amat, &bvec).is_ok()
+        });
+        if !reused {
+            qp = DefaultSolver::new(&pmat, &q, &amat, &bvec, &cones, settings.clone()).ok();
+        }
+        let Some(solver) = qp.as_mut() else {
             ratio *= 0.3;
             continue;
         };
         solver.solve();
         out.qp_time += t_qp.elapsed();
+
         let st = solver.solution.status;
         if !matches!(st, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             if matches!(st, SolverStatus::MaxTime) {
