@@ -58,7 +58,10 @@ pub fn interval(x: &State, u: &Input, h: f64, l: f64) -> State {
     y
 }
 
-/// Jacobians of [`interval`] by central differences: `(∂F/∂x, ∂F/∂u, ∂F/∂h)`.
+/// Jacobians of [`interval`]: `(∂F/∂x, ∂F/∂u, ∂F/∂h)`. The model is invariant to translation,
+/// so the X and Y columns of `∂F/∂x` are unit vectors; the other five columns are forward
+/// differences (six interval evaluations instead of the fourteen of central differences on
+/// every column; truncation error ~1e-7, far below what the SCP model needs).
 pub fn interval_jacobians(
     x: &State,
     u: &Input,
@@ -68,33 +71,29 @@ pub fn interval_jacobians(
     let mut a = [[0.0; 4]; 4];
     let mut b = [[0.0; 2]; 4];
     let mut c = [0.0; 4];
-    let ex = 1e-6;
-    for j in 0..4 {
+    a[0][0] = 1.0;
+    a[1][1] = 1.0;
+    let ex = 1e-7;
+    let f0 = interval(x, u, h, l);
+    for j in 2..4 {
         let mut xp = *x;
-        let mut xm = *x;
         xp[j] += ex;
-        xm[j] -= ex;
         let fp = interval(&xp, u, h, l);
-        let fm = interval(&xm, u, h, l);
         for i in 0..4 {
-            a[i][j] = (fp[i] - fm[i]) / (2.0 * ex);
+            a[i][j] = (fp[i] - f0[i]) / ex;
         }
     }
     for j in 0..2 {
         let mut up = *u;
-        let mut um = *u;
         up[j] += ex;
-        um[j] -= ex;
         let fp = interval(x, &up, h, l);
-        let fm = interval(x, &um, h, l);
         for i in 0..4 {
-            b[i][j] = (fp[i] - fm[i]) / (2.0 * ex);
+            b[i][j] = (fp[i] - f0[i]) / ex;
         }
     }
     let fp = interval(x, u, h + ex, l);
-    let fm = interval(x, u, h - ex, l);
     for i in 0..4 {
-        c[i] = (fp[i] - fm[i]) / (2.0 * ex);
+        c[i] = (fp[i] - f0[i]) / ex;
     }
     (a, b, c)
 }
