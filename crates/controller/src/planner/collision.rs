@@ -115,11 +115,39 @@ pub fn exact_clearance(
     obstacles: &[Circle],
     b: &Bounds,
 ) -> f64 {
-    let mut m = f64::INFINITY;
+    clearance_below(fp, x, y, psi, obstacles, b, f64::INFINITY)
+}
+
+/// `min(cap, exact_clearance(..))`, exactly, skipping the obstacles whose lower bound
+/// `|centre − rectangle centre| − bounding radius − r` (the footprint lies in its bounding
+/// circle, and inside it the signed distance is at least that too) already reaches the running
+/// minimum.
+fn clearance_below(
+    fp: &Footprint,
+    x: f64,
+    y: f64,
+    psi: f64,
+    obstacles: &[Circle],
+    b: &Bounds,
+    cap: f64,
+) -> f64 {
+    let (s, c) = psi.sin_cos();
+    let m = bounds_clearance(fp, x, y, s, c, b).min(cap);
+    let (rx, ry) = (x + fp.centre_offset() * c, y + fp.centre_offset() * s);
+    let big_r = fp.bounding_radius();
+    let mut m = m;
     for o in obstacles {
+        let reach = m + big_r + o.r;
+        if reach > 0.0 && (o.x - rx).powi(2) + (o.y - ry).powi(2) >= reach * reach {
+            continue;
+        }
         m = m.min(fp.circle_clearance(x, y, psi, o.x, o.y, o.r));
     }
-    let (s, c) = psi.sin_cos();
+    m
+}
+
+fn bounds_clearance(fp: &Footprint, x: f64, y: f64, s: f64, c: f64, b: &Bounds) -> f64 {
+    let mut m = f64::INFINITY;
     for (lx, ly) in [
         (fp.front_m, fp.half_width_m),
         (fp.front_m, -fp.half_width_m),
@@ -156,17 +184,18 @@ pub fn dense_clearance(
             let n = ((d.max(5.0 * dpsi.abs()) / step).ceil() as usize).max(1);
             for i in 1..n {
                 let f = i as f64 / n as f64;
-                m = m.min(exact_clearance(
+                m = clearance_below(
                     fp,
                     q.0 + f * (p.0 - q.0),
                     q.1 + f * (p.1 - q.1),
                     q.2 + f * dpsi,
                     obstacles,
                     b,
-                ));
+                    m,
+                );
             }
         }
-        m = m.min(exact_clearance(fp, p.0, p.1, p.2, obstacles, b));
+        m = clearance_below(fp, p.0, p.1, p.2, obstacles, b, m);
         prev = Some(p);
     }
     m
@@ -181,6 +210,40 @@ mod tests {
         rear_m: 0.5,
         half_width_m: 1.275,
     };
+
+    #[test]
+    fn skipping_far_obstacles_keeps_the_clearance_exact() {
+        // Obstacles near, far and overlapping the footprint; the skipped ones must never be
+        // the nearest: the result equals the plain minimum over every obstacle and bound.
+        let b = Bounds {
+            x_min: -30.0,
+            x_max: 30.0,
+            y_min: -20.0,
+            y_max: 20.0,
+        };
+        let obs: Vec<Circle> = (0..40)
+            .map(|i| {
+                let a = i as f64 * 0.7;
+                Circle {
+                    x: (i as f64 * 0.37).sin() * 25.0,
+                    y: a.cos() * 15.0,
+                    r: 0.5 + (i % 5) as f64,
+                }
+            })
+            .collect();
+        for i in 0..400 {
+            let (x, y, psi) = (
+                (i as f64 * 0.13).sin() * 26.0,
+                (i as f64 * 0.29).cos() * 17.0,
+                i as f64 * 0.1,
+            );
+            let mut plain = bounds_clearance(&FP, x, y, psi.sin(), psi.cos(), &b);
+            for o in &obs {
+                plain = plain.min(FP.circle_clearance(x, y, psi, o.x, o.y, o.r));
+            }
+            assert_eq!(exact_clearance(&FP, x, y, psi, &obs, &b), plain);
+        }
+    }
 
     #[test]
     fn cover_contains_the_rectangle() {
