@@ -22,8 +22,8 @@ USAGE:
 It simulates the truck of section 2.3 and the scenario's world, publishes a sensor frame
 (GPS, wheel speed, IMU, radar) every control period and applies the controller's latest
 actuation. In lockstep (default) it waits for the controller's answer to every tick; with
---realtime it runs on the wall clock and, when no fresh command arrives for three periods,
-brings the truck to a controlled stop. Start the controller and the planner with the same
+--realtime it runs on the wall clock from the controller's first answer on and, when no fresh
+command arrives for three periods, brings the truck to a controlled stop. Start the controller and the planner with the same
 SCENARIO and --run-id (or let `truck-sim run` do it).
 
 OPTIONS:
@@ -94,8 +94,30 @@ fn run(args: &Args) -> Result<(), String> {
     sensors.send(&frame).map_err(|_| "sensor send failed")?;
 
     let period = plant.period_ns();
-    let t_start = process::monotonic_ns();
     let mut latest: Option<Actuation> = None;
+    if realtime {
+        // The wall clock starts once the controller has answered the initial frame: its first
+        // tick (page faults, first plan request) must not count as a stale command, as an ECU
+        // does not hand over to a controller that has not spoken yet.
+        let t0 = plant.sim_time_ns();
+        if let Some(c) = &mut can_in {
+            c.wait_tick(t0, Duration::from_secs(30))?;
+        } else {
+            loop {
+                let ok = actuation
+                    .recv_timeout(&mut cmd, Duration::from_secs(30))
+                    .map_err(|_| "actuation service gone")?;
+                if !ok {
+                    return Err("no actuation for the initial frame within 30 s: is the controller running?".into());
+                }
+                if cmd.tick == plant.tick() {
+                    latest = Some(cmd);
+                    break;
+                }
+            }
+        }
+    }
+    let t_start = process::monotonic_ns();
     loop {
         if process::terminate_requested() {
             return Ok(());
