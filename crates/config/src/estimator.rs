@@ -88,6 +88,13 @@ pub struct MapParams {
     pub range_rate_moving_mps: f64,
     /// Moving range-rate votes that make a candidate moving.
     pub moving_votes: u32,
+    /// A static-looking candidate the truck would reach within `urgent_time_s` (centre distance
+    /// under speed × this) enters the map after `urgent_confirm_hits` detections, without the
+    /// usual hit count and age: an obstacle appearing close ahead must not wait 1.5 s [s]
+    /// (0 disables).
+    pub urgent_time_s: f64,
+    /// Detections an urgent candidate needs.
+    pub urgent_confirm_hits: u32,
 }
 
 /// Moving-obstacle tracking (3.7).
@@ -176,6 +183,13 @@ impl EstimatorParams {
         iss.positive(&f("map.static_speed_max_mps"), m.static_speed_max_mps);
         iss.positive(&f("map.range_rate_moving_mps"), m.range_rate_moving_mps);
         iss.int_range(&f("map.moving_votes"), m.moving_votes as u64, 1, 1000);
+        iss.range(&f("map.urgent_time_s"), m.urgent_time_s, 0.0, 60.0);
+        iss.int_range(
+            &f("map.urgent_confirm_hits"),
+            m.urgent_confirm_hits as u64,
+            2,
+            1000,
+        );
         let t = &self.tracker;
         iss.int_range(&f("tracker.confirm_hits"), t.confirm_hits as u64, 2, 1000);
         iss.positive(&f("tracker.moving_speed_min_mps"), t.moving_speed_min_mps);

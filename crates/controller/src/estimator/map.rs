@@ -11,7 +11,10 @@
 //!   fixed list of [`MAX_MAP_CANDIDATES`]); a candidate enters the map only after
 //!   `confirm_hits` detections spread over `confirm_min_age_s`, when neither its range rates nor
 //!   a least-squares fit of its positions say it moves. Clutter never repeats in place and
-//!   times out. A candidate that moves is handed to the tracker instead ([`CandidateFit`]);
+//!   times out. *Urgent confirmation*: a candidate the truck would reach within
+//!   `urgent_time_s` at its current speed ([`MapBuilder::set_ego`]) enters after
+//!   `urgent_confirm_hits` detections if none of its range rates says it moves (an obstacle
+//!   appearing close ahead cannot wait for the age that resolves a slow mover at 70 m). A candidate that moves is handed to the tracker instead ([`CandidateFit`]);
 //! - **refinement**: a mapped centre is the running average of its detections weighted by
 //!   their inverse covariance trace, the radius the running average of the reported radii;
 //! - **version**: the published [`MapSnapshot`] keeps each obstacle's values as they were when
@@ -375,6 +378,8 @@ pub struct MapBuilder {
     version: u32,
     next_id: u32,
     counters: MapCounters,
+    /// Ego position and speed at the scan ([`MapBuilder::set_ego`]), for urgent confirmation.
+    ego: (f64, f64, f64),
 }
 
 /// Why [`MapBuilder::new`] refused its parameters.
@@ -423,7 +428,19 @@ impl MapBuilder {
             version: 0,
             next_id: 1,
             counters: MapCounters::default(),
+            ego: (0.0, 0.0, 0.0),
         })
+    }
+
+    /// The ego position [m] and speed [m/s] of the scan about to end: a static-looking
+    /// candidate the truck reaches within `urgent_time_s` is confirmed after
+    /// `urgent_confirm_hits` detections. Never set (or speed 0): no urgent confirmation.
+    pub fn set_ego(&mut self, x: f64, y: f64, speed: f64) {
+        self.ego = if x.is_finite() && y.is_finite() && speed.is_finite() {
+            (x, y, speed.abs())
+        } else {
+            (0.0, 0.0, 0.0)
+        };
     }
 
     /// Map version (starts at 0, the empty map).
@@ -593,9 +610,15 @@ impl MapBuilder {
                 continue;
             }
             let looks_moving = rr_moving || (significant && speed > self.p.static_speed_max_mps);
+            let urgent = c.moving_votes == 0 && c.hits >= self.p.urgent_confirm_hits && {
+                let (x, y) = c.info.mean();
+                let reach = self.ego.2 * self.p.urgent_time_s;
+                (x - self.ego.0).powi(2) + (y - self.ego.1).powi(2) < reach * reach
+            };
             let static_ok = !looks_moving
-                && c.hits >= self.p.confirm_hits
-                && c.last_t - c.first_t >= self.p.confirm_min_age_s;
+                && (urgent
+                    || (c.hits >= self.p.confirm_hits
+                        && c.last_t - c.first_t >= self.p.confirm_min_age_s));
             if static_ok {
                 let (x, y) = c.info.mean();
                 let r = c.radius_sum / c.hits as f64;
@@ -739,6 +762,38 @@ mod tests {
         m.snapshot(&mut snap);
         assert!(snap.version > 1);
         assert_eq!(snap.count, 1);
+    }
+
+    #[test]
+    fn urgent_confirmation_only_close_ahead_at_speed_and_static() {
+        let urgent = crate::estimator::tests_support::defaults()
+            .controller
+            .estimator
+            .map
+            .urgent_confirm_hits;
+        // Scans until the candidate at `x` enters, with the ego at the origin at `speed`;
+        // `moving` marks every detection's range rate as a mover's.
+        let scans_to_enter = |x: f64, speed: f64, moving: bool| {
+            let mut m = builder();
+            for k in 0..200u32 {
+                let mut g = det(k as f64 * 0.05, x, 0.0, 1.0);
+                g.moving = moving;
+                m.set_ego(0.0, 0.0, speed);
+                scan(&mut m, &g);
+                if !m.is_empty() {
+                    return Some(k + 1);
+                }
+            }
+            None
+        };
+        // 10 m ahead at 15 m/s (reached in 0.7 s): after the urgent hit count.
+        assert_eq!(scans_to_enter(10.0, 15.0, false), Some(urgent));
+        // The same obstacle with the truck standing, or 60 m ahead: the usual confirmation.
+        let usual = scans_to_enter(10.0, 0.0, false).unwrap();
+        assert!(usual > 3 * urgent, "{usual}");
+        assert_eq!(scans_to_enter(60.0, 15.0, false), Some(usual));
+        // Range rates that say it moves: never entered early (it goes to the tracker).
+        assert_eq!(scans_to_enter(10.0, 15.0, true), None);
     }
 
     #[test]

@@ -439,6 +439,7 @@ impl Estimator {
                 (None, None) => self.map.add_to_candidates_with(&g, &go),
             }
         }
+        self.map.set_ego(ego.x, ego.y, ego.v);
         let handed = self.map.end_scan(t_s, &mut self.handover);
         for k in 0..handed {
             // The candidate's own fit is global; the tracker works in the odometry frame.
