@@ -1,20 +1,31 @@
 //! `Plant::advance` and `Plant::fill_truth` allocate nothing after `Plant::new` (counting global
-//! allocator; one test in this binary so nothing else allocates meanwhile).
+//! allocator). Only the test thread's allocations count: the test harness's own threads allocate
+//! on their own schedule (that made this test fail once under load).
 
 mod common;
 
 use ipc_types::{Actuation, SensorFrame, Truth};
 use plant_sim::Plant;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 struct Counting;
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNT_HERE.with(|c| c.get()) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -23,7 +34,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: as for `alloc` / `dealloc`.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -74,6 +85,7 @@ turn_rate = 0.02
         ..Default::default()
     };
     plant.initial_frame(&mut frame);
+    COUNT_HERE.with(|c| c.set(true));
 
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut detections = 0u64;
