@@ -1,6 +1,6 @@
-//! Issue 5 through the three processes: every moving-obstacle scenario, at its own seed and
-//! method, reaches the goal without collision, keeps the MPC's moving-obstacle margin, and the
-//! `methodN` scenarios really engage Method N (report.json `controller.method_ticks`).
+//! Issue 5 through the three processes: every moving-obstacle scenario (and `busy_road`), at its
+//! own seed and method, reaches the goal without collision, keeps the MPC's moving-obstacle
+//! margin, and the `methodN` scenarios really engage Method N (report.json `controller.method_ticks`).
 use tests::*;
 
 fn run(name: &str) -> serde_json::Value {
@@ -21,6 +21,8 @@ fn moving_obstacle_scenarios_reach_the_goal_with_the_margin() {
         ("method2", Some(2)),
         ("method3", Some(3)),
         ("method4", Some(4)),
+        // The deadline report's load case: 10 static and 3 moving obstacles.
+        ("busy_road", None),
     ] {
         let r = run(name);
         let ticks = &r["controller"]["method_ticks"];
