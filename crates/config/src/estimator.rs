@@ -103,6 +103,9 @@ pub struct MapParams {
 pub struct TrackerParams {
     /// Candidate detections before a moving candidate becomes a track.
     pub confirm_hits: u32,
+    /// A confirmed track this old whose speed is below the map's `static_speed_max_mps` by
+    /// three σ is handed back to the map as a static obstacle [s].
+    pub standing_to_map_s: f64,
     /// Fitted speed above which a candidate is moving [m/s].
     pub moving_speed_min_mps: f64,
     /// Constant-position model (3.11): position random walk [m²/s].
@@ -192,6 +195,7 @@ impl EstimatorParams {
         );
         let t = &self.tracker;
         iss.int_range(&f("tracker.confirm_hits"), t.confirm_hits as u64, 2, 1000);
+        iss.positive(&f("tracker.standing_to_map_s"), t.standing_to_map_s);
         iss.positive(&f("tracker.moving_speed_min_mps"), t.moving_speed_min_mps);
         iss.positive(&f("tracker.cp_position_psd"), t.cp_position_psd);
         iss.positive(&f("tracker.cv_accel_psd"), t.cv_accel_psd);

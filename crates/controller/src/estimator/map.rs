@@ -364,6 +364,8 @@ pub struct MapCounters {
     pub to_tracker: u32,
     /// Confirmed candidates that did not fit into the map (also `MapSnapshot::overflow`).
     pub map_overflow: u32,
+    /// Standing tracks the tracker handed back ([`MapBuilder::enter_standing`]).
+    pub from_tracker: u32,
 }
 
 /// The map generator.
@@ -542,6 +544,49 @@ impl MapBuilder {
             e.published.hits = e.hits;
         }
         self.version = self.version.wrapping_add(1);
+    }
+
+    /// Enters a static obstacle that the tracker hands back ([`super::tracker::StandingTrack`]):
+    /// merged into a mapped obstacle it overlaps, else a new entry (a new version). Counted in
+    /// `MapCounters::from_tracker`; a full map counts an overflow.
+    pub fn enter_standing(&mut self, x: f64, y: f64, cov: &Matrix2<f64>, radius: f64, hits: u32) {
+        if !(x.is_finite() && y.is_finite() && radius.is_finite() && radius >= 0.0) {
+            return;
+        }
+        let hits = hits.max(1);
+        // The filter's covariance already reflects all of its detections.
+        let mut info = Info::default();
+        info.add(x, y, cov);
+        self.counters.from_tracker += 1;
+        if let Some(di) = self.duplicate_of(x, y, radius) {
+            self.entries[di].absorb(&info, radius, hits);
+            self.counters.merged += 1;
+            self.republish_if_moved(di);
+        } else if self.count < MAX_MAP_OBSTACLES {
+            let e = &mut self.entries[self.count];
+            *e = Entry {
+                info,
+                radius_sum: radius * hits as f64,
+                hits,
+                cx: x,
+                cy: y,
+                r: radius,
+                published: MapObstacle {
+                    x,
+                    y,
+                    radius,
+                    id: self.next_id,
+                    hits,
+                },
+            };
+            e.refresh();
+            self.next_id += 1;
+            self.count += 1;
+            self.bump_version();
+            self.counters.entered += 1;
+        } else {
+            self.counters.map_overflow += 1;
+        }
     }
 
     /// Associates `g` with a candidate or starts one (the velocity least squares uses `g`
@@ -794,6 +839,23 @@ mod tests {
         assert_eq!(scans_to_enter(60.0, 15.0, false), Some(usual));
         // Range rates that say it moves: never entered early (it goes to the tracker).
         assert_eq!(scans_to_enter(10.0, 15.0, true), None);
+    }
+
+    #[test]
+    fn standing_track_enters_once() {
+        let mut m = builder();
+        let cov = Matrix2::identity() * 0.01;
+        m.enter_standing(30.0, 5.0, &cov, 1.0, 60);
+        assert_eq!((m.len(), m.version()), (1, 1));
+        // Again (the same object, re-acquired and handed back): merged, no duplicate.
+        m.enter_standing(30.05, 5.0, &cov, 1.0, 60);
+        assert_eq!((m.len(), m.version()), (1, 1));
+        // Its detections now associate with the entry.
+        assert!(m.gate(&det(10.0, 30.0, 5.0, 1.0)).is_some());
+        // Non-finite input is ignored.
+        m.enter_standing(f64::NAN, 5.0, &cov, 1.0, 60);
+        assert_eq!(m.len(), 1);
+        assert_eq!(m.counters().from_tracker, 2);
     }
 
     #[test]

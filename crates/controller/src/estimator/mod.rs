@@ -184,6 +184,10 @@ pub struct Estimator {
     radar: RadarModel,
     frame: LocalFrame,
     rr_moving_mps: f64,
+    /// [`TrackerParams::standing_to_map_s`](config::estimator::TrackerParams).
+    standing_to_map_s: f64,
+    /// A standing track's speed bound: the map's `static_speed_max_mps`.
+    standing_speed_max_mps: f64,
     non_finite: u32,
     radar_overflow: u32,
     events: [(u64, Kind); MAX_EVENTS],
@@ -245,6 +249,8 @@ impl Estimator {
             radar,
             frame: setup.frame,
             rr_moving_mps: p.map.range_rate_moving_mps,
+            standing_to_map_s: p.tracker.standing_to_map_s,
+            standing_speed_max_mps: p.map.static_speed_max_mps,
             non_finite: 0,
             radar_overflow: 0,
             events: [(0, Kind::Gps); MAX_EVENTS],
@@ -453,6 +459,15 @@ impl Estimator {
             self.tracker.spawn(&f);
         }
         self.tracker.end_scan(t_s, &ego_o, &self.radar);
+        // A track that stands still after `standing_to_map_s` is a static object the motion
+        // test sent to the tracker by mistake: the planner must see it, so it goes to the map.
+        while let Some(st) =
+            self.tracker
+                .take_standing(t_s, self.standing_to_map_s, self.standing_speed_max_mps)
+        {
+            self.map
+                .enter_standing(st.x, st.y, &st.cov, st.radius, st.updates);
+        }
     }
 
     /// Counters since construction.

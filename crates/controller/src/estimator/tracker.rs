@@ -123,6 +123,23 @@ pub struct TrackerCounters {
     pub numerical: u32,
     /// Tracks re-initialised from a new candidate near them (id kept).
     pub reacquired: u32,
+    /// Standing tracks handed back to the map ([`Tracker::take_standing`]).
+    pub to_map: u32,
+}
+
+/// A track handed back to the map as a static obstacle ([`Tracker::take_standing`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StandingTrack {
+    /// Centre X, global [m].
+    pub x: f64,
+    /// Centre Y, global [m].
+    pub y: f64,
+    /// Covariance of the centre, global [m²].
+    pub cov: Matrix2<f64>,
+    /// Radius [m].
+    pub radius: f64,
+    /// Detections the track took.
+    pub updates: u32,
 }
 
 /// Why [`Tracker::new`] refused its parameters.
@@ -850,6 +867,42 @@ impl Tracker {
         }
     }
 
+    /// Removes and returns one confirmed track that has been observed for at least
+    /// `min_age_s` and whose constant-speed and coordinated-turn speeds are both below `v_max`
+    /// by three standard deviations: a static object that a false motion test of its map
+    /// candidate sent here (at long range the candidate's short velocity fit is noisy, and the
+    /// test is repeated every scan). The position is the constant-position filter's, in the
+    /// published (global) frame, with its covariance. `None` when there is no such track.
+    pub fn take_standing(&mut self, t_s: f64, min_age_s: f64, v_max: f64) -> Option<StandingTrack> {
+        let (d, _, _) = self.frame;
+        let (sd, cd) = d.sin_cos();
+        for s in self.slots.iter_mut() {
+            if s.status != TrackStatus::Confirmed || t_s - s.born_s < min_age_s {
+                continue;
+            }
+            let b = &s.bank;
+            let cv = b.cv_speed() + 3.0 * b.cv_speed_var().max(0.0).sqrt();
+            let ct = b.ct_x[2].abs() + 3.0 * b.ct_p[(2, 2)].max(0.0).sqrt();
+            if !(cv < v_max && ct < v_max) {
+                continue;
+            }
+            let (x, y) = (b.cp_x[0], b.cp_x[1]);
+            let rot = Matrix2::new(cd, -sd, sd, cd);
+            let cov = rot * b.cp_p * rot.transpose();
+            s.status = TrackStatus::Deleted;
+            self.counters.to_map += 1;
+            let (tx, ty) = (self.frame.1, self.frame.2);
+            return Some(StandingTrack {
+                x: cd * x - sd * y + tx,
+                y: sd * x + cd * y + ty,
+                cov,
+                radius: s.radius,
+                updates: s.updates,
+            });
+        }
+        None
+    }
+
     /// Writes the confirmed tracks, predicted to `t_s`, into `out`.
     pub fn snapshot(&self, t_s: f64, out: &mut TrackList) {
         let mut n = 0;
@@ -946,6 +999,8 @@ pub fn predict_horizon(track: &Track, t0_s: f64, dt_s: f64, out: &mut [(f64, f64
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimator::map::CandidateFit;
+    use crate::estimator::radar::GlobalDetection;
 
     #[test]
     fn closed_form_predictions() {
@@ -976,6 +1031,71 @@ mod tests {
         predict_horizon(&cv, 0.0, 0.5, &mut buf);
         assert_eq!(buf[0], (1.0, 2.0));
         assert_eq!(buf[4], predict_track(&cv, 2.0));
+    }
+
+    #[test]
+    fn a_standing_track_goes_back_to_the_map_a_moving_one_does_not() {
+        let d = crate::estimator::tests_support::defaults();
+        let e = &d.controller.estimator;
+        let mut tr = Tracker::new(&e.tracker).unwrap();
+        let det = |t: f64, x: f64, y: f64, vx: f64, vy: f64| GlobalDetection {
+            t_s: t,
+            x,
+            y,
+            cov: Matrix2::identity() * 0.04,
+            cov_sensor: Matrix2::identity() * 0.04,
+            radius: 1.0,
+            range_rate: (x * vx + y * vy) / x.hypot(y),
+            range_rate_var: 0.01,
+            range_rate_residual: 0.0,
+            moving: false,
+            radar_x: 0.0,
+            radar_y: 0.0,
+            radar_vx: 0.0,
+            radar_vy: 0.0,
+        };
+        // As the map hands them over: a static object with a spurious 0.6 m/s fit, and a mover.
+        for (x, y, vx) in [(30.0, 5.0, 0.6), (40.0, -5.0, 2.0)] {
+            tr.spawn(&CandidateFit {
+                t_s: 0.0,
+                x,
+                y,
+                vx,
+                vy: 0.0,
+                pos_var: 0.05,
+                vel_var: 0.1,
+                radius: 1.0,
+                n: 16,
+                ..Default::default()
+            });
+        }
+        let min_age = e.tracker.standing_to_map_s;
+        let mut taken = None;
+        for k in 1..200 {
+            let t = k as f64 * 0.05;
+            tr.begin_scan(t);
+            for g in [
+                det(t, 30.0, 5.0, 0.0, 0.0),
+                det(t, 40.0 + 2.0 * t, -5.0, 2.0, 0.0),
+            ] {
+                if let Some((i, _)) = tr.gate(&g) {
+                    tr.update(i, &g);
+                }
+            }
+            if let Some(st) = tr.take_standing(t, min_age, e.map.static_speed_max_mps) {
+                assert!(taken.is_none(), "taken twice");
+                taken = Some((t, st));
+            }
+        }
+        let (t, st) = taken.expect("the standing track went back to the map");
+        assert!(t >= min_age, "taken at {t} s");
+        assert!(
+            (st.x - 30.0).abs() < 0.1 && (st.y - 5.0).abs() < 0.1,
+            "{st:?}"
+        );
+        assert!((st.radius - 1.0).abs() < 1e-9 && st.updates > 50);
+        assert_eq!(tr.len(), 1, "the mover stays a track");
+        assert_eq!(tr.counters().to_map, 1);
     }
 
     #[test]
