@@ -2,7 +2,10 @@
 //! planner's answers of real closed-loop runs of the MPC scenarios (plant, controller and
 //! planner in one process, lockstep, deterministic), then replays the recorded ticks through a
 //! fresh controller and times every tick (estimator + plan logic + MPC + command limits) and
-//! every QP solve. Prints p50 / p99 / p99.9 / max against the control period.
+//! every QP solve. Prints p50 / p99 / p99.9 / max against the control period. The replay is
+//! repeated (`DEADLINE_PASSES`, default 3) and the per-tick best over the passes is printed
+//! as well: on a shared machine that line shows the cost of the code, the first pass the cost
+//! with whatever else runs.
 //!
 //! `cargo bench -p benches --bench deadline_report`
 use controller::planner::HighLevelPlanner;
@@ -74,38 +77,75 @@ fn pct(v: &mut [u64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0
 }
 
+/// Percentiles line of `v` (ns) in µs.
+fn line(v: &mut [u64]) -> String {
+    format!(
+        "p50 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs",
+        pct(v, 0.5),
+        pct(v, 0.99),
+        pct(v, 0.999),
+        pct(v, 1.0)
+    )
+}
+
 fn main() {
+    // The replay is deterministic, so every tick can be replayed several times: the first pass
+    // is the report proper (what a tick costs on this machine, preemption included); the
+    // per-tick best over all passes is the cost of the code with the other load on a shared
+    // machine mostly filtered out (it is the line to compare two versions by).
+    let passes: usize = std::env::var("DEADLINE_PASSES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3)
+        .max(1);
     let mut ticks: Vec<u64> = Vec::new();
     let mut solves: Vec<u64> = Vec::new();
+    let mut best_ticks: Vec<u64> = Vec::new();
+    let mut best_solves: Vec<u64> = Vec::new();
     let mut period_us = 0.0;
     let mut misses = 0usize;
     for name in SCENARIOS {
         let rec = record(name);
         let period = rec.loaded.params.controller.period_ns();
         period_us = period as f64 / 1000.0;
-        let mut core = ControllerCore::new(&rec.loaded, true).expect("controller");
-        let mut out: Box<TickOutput> = Box::default();
-        let mut next = 0;
-        let n0 = ticks.len();
-        for f in &rec.frames {
-            let t0 = Instant::now();
-            core.step(f, &mut out);
-            let dt = t0.elapsed().as_nanos() as u64;
-            ticks.push(dt);
-            if dt > period {
-                misses += 1;
-            }
-            if let Some(m) = core.mpc_output() {
-                solves.push(m.solve_ns);
-            }
-            while next < rec.answers.len() && rec.answers[next].0 == f.tick {
-                core.on_path(&rec.answers[next].1);
-                next += 1;
+        let (t0_len, s0_len) = (ticks.len(), solves.len());
+        for pass in 0..passes {
+            let mut core = ControllerCore::new(&rec.loaded, true).expect("controller");
+            let mut out: Box<TickOutput> = Box::default();
+            let mut next = 0;
+            let (mut ti, mut si) = (t0_len, s0_len);
+            for f in &rec.frames {
+                let t0 = Instant::now();
+                core.step(f, &mut out);
+                let dt = t0.elapsed().as_nanos() as u64;
+                if pass == 0 {
+                    ticks.push(dt);
+                    best_ticks.push(dt);
+                    if dt > period {
+                        misses += 1;
+                    }
+                } else {
+                    best_ticks[ti] = best_ticks[ti].min(dt);
+                }
+                ti += 1;
+                if let Some(m) = core.mpc_output() {
+                    if pass == 0 {
+                        solves.push(m.solve_ns);
+                        best_solves.push(m.solve_ns);
+                    } else if si < best_solves.len() {
+                        best_solves[si] = best_solves[si].min(m.solve_ns);
+                    }
+                    si += 1;
+                }
+                while next < rec.answers.len() && rec.answers[next].0 == f.tick {
+                    core.on_path(&rec.answers[next].1);
+                    next += 1;
+                }
             }
         }
         println!(
-            "{name}: {} ticks replayed, {} plan answers",
-            ticks.len() - n0,
+            "{name}: {} ticks replayed ({passes} passes), {} plan answers",
+            ticks.len() - t0_len,
             rec.answers.len()
         );
     }
@@ -115,17 +155,13 @@ fn main() {
         SCENARIOS.len()
     );
     println!(
-        "  full controller tick: p50 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs; ticks over the period: {misses}",
-        pct(&mut ticks, 0.5),
-        pct(&mut ticks, 0.99),
-        pct(&mut ticks, 0.999),
-        pct(&mut ticks, 1.0)
+        "  full controller tick: {}; ticks over the period: {misses}",
+        line(&mut ticks)
     );
-    println!(
-        "  QP solve:             p50 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs",
-        pct(&mut solves, 0.5),
-        pct(&mut solves, 0.99),
-        pct(&mut solves, 0.999),
-        pct(&mut solves, 1.0)
-    );
+    println!("  QP solve:             {}", line(&mut solves));
+    if passes > 1 {
+        println!("  per-tick best of {passes} passes:");
+        println!("  full controller tick: {}", line(&mut best_ticks));
+        println!("  QP solve:             {}", line(&mut best_solves));
+    }
 }

@@ -380,6 +380,21 @@ pub struct LowLevelMpc {
     near_s: f64,
 }
 
+/// Kinds of QP rows, in the order `build_qp` pushes them (see [`row_key`]).
+#[derive(Clone, Copy)]
+enum RowKind {
+    Slack = 0,
+    Input = 1,
+    State = 2,
+    Obstacle = 3,
+}
+
+/// The key of a QP row ([`DenseQp::key`]): kind, then the major index (input column, step or
+/// obstacle), then the minor one. Increasing in the order `build_qp` pushes the rows.
+fn row_key(kind: RowKind, major: usize, minor: usize) -> u32 {
+    ((kind as u32) << 24) | ((major as u32 & 0xfff) << 12) | (minor as u32 & 0xfff)
+}
+
 fn finite(x: f64) -> bool {
     x.is_finite()
 }
@@ -1462,6 +1477,7 @@ impl LowLevelMpc {
         for i in 0..ns {
             if let Some(r) = self.qp.push_row(i, i + 1, 0.0) {
                 self.qp.row_mut(r)[i] = -1.0;
+                self.qp.set_key(r, row_key(RowKind::Slack, 0, i));
             }
         }
         // Input ranges (4.8) and rates.
@@ -1480,22 +1496,24 @@ impl LowLevelMpc {
             let base = ns + 3 * j;
             for (iu_, lo, hi, rate) in lims {
                 let c = base + iu_;
-                self.push_bound(c, 1.0, hi);
-                self.push_bound(c, -1.0, -lo);
+                let key = |t| row_key(RowKind::Input, c - ns, t);
+                self.push_bound(c, 1.0, hi, key(0));
+                self.push_bound(c, -1.0, -lo, key(1));
                 if j == 0 {
                     // Against the last command, one control period.
                     let last = u_last[iu_].clamp(lo, hi);
                     let d = rate * self.dt;
-                    self.push_bound(c, 1.0, last + d);
-                    self.push_bound(c, -1.0, -(last - d));
+                    self.push_bound(c, 1.0, last + d, key(2));
+                    self.push_bound(c, -1.0, -(last - d), key(3));
                 } else {
                     let d =
                         rate * self.h * 0.5 * (self.block_len[j - 1] + self.block_len[j]) as f64;
-                    for sgn in [1.0, -1.0] {
+                    for (t, sgn) in [(2, 1.0), (3, -1.0)] {
                         if let Some(r) = self.qp.push_row(c - 3, c + 1, d) {
                             let row = self.qp.row_mut(r);
                             row[c] = sgn;
                             row[c - 3] = -sgn;
+                            self.qp.set_key(r, key(t));
                         }
                     }
                 }
@@ -1508,12 +1526,13 @@ impl LowLevelMpc {
             let cu = ns + 3 * self.block_of[k - 1];
             let ck = self.cvec[k];
             // v ≤ v_max, −v ≤ 0
-            self.push_state_row(k, hi, &[(ix::V, 1.0)], &[], m.v_max - ck[ix::V]);
-            self.push_state_row(k, hi, &[(ix::V, -1.0)], &[], ck[ix::V]);
+            self.push_state_row(k, 0, hi, &[(ix::V, 1.0)], &[], m.v_max - ck[ix::V]);
+            self.push_state_row(k, 1, hi, &[(ix::V, -1.0)], &[], ck[ix::V]);
             // Powertrain (2.8) inside its saturation.
             let pt0 = -m.k_p * ck[ix::V] + m.k_i * ck[ix::EI];
             self.push_state_row(
                 k,
+                2,
                 hi,
                 &[(ix::V, -m.k_p), (ix::EI, m.k_i)],
                 &[(cu + iu::VREF, m.k_p)],
@@ -1521,6 +1540,7 @@ impl LowLevelMpc {
             );
             self.push_state_row(
                 k,
+                3,
                 hi,
                 &[(ix::V, m.k_p), (ix::EI, -m.k_i)],
                 &[(cu + iu::VREF, -m.k_p)],
@@ -1529,6 +1549,7 @@ impl LowLevelMpc {
             // Steering rate (2.10): |c_d − c| ≤ T_steer ċ_max.
             self.push_state_row(
                 k,
+                4,
                 hi,
                 &[(ix::C, -kappa)],
                 &[(cu + iu::CD, kappa)],
@@ -1536,6 +1557,7 @@ impl LowLevelMpc {
             );
             self.push_state_row(
                 k,
+                5,
                 hi,
                 &[(ix::C, kappa)],
                 &[(cu + iu::CD, -kappa)],
@@ -1547,8 +1569,22 @@ impl LowLevelMpc {
             let alat = self.p.max_lateral_accel_mps2;
             if vb * vb * m.max_curvature > alat {
                 let cmax = alat / (vb * vb);
-                self.push_state_row(k, hi, &[(ix::C, 1.0 / cmax)], &[], 1.0 - ck[ix::C] / cmax);
-                self.push_state_row(k, hi, &[(ix::C, -1.0 / cmax)], &[], 1.0 + ck[ix::C] / cmax);
+                self.push_state_row(
+                    k,
+                    6,
+                    hi,
+                    &[(ix::C, 1.0 / cmax)],
+                    &[],
+                    1.0 - ck[ix::C] / cmax,
+                );
+                self.push_state_row(
+                    k,
+                    7,
+                    hi,
+                    &[(ix::C, -1.0 / cmax)],
+                    &[],
+                    1.0 + ck[ix::C] / cmax,
+                );
             }
         }
         // Static obstacles: (4.9)–(4.14) at every step from the linearisation point.
@@ -1625,9 +1661,10 @@ impl LowLevelMpc {
         }
     }
 
-    fn push_bound(&mut self, col: usize, sign: f64, b: f64) {
+    fn push_bound(&mut self, col: usize, sign: f64, b: f64, key: u32) {
         if let Some(r) = self.qp.push_row(col, col + 1, b) {
             self.qp.row_mut(r)[col] = sign;
+            self.qp.set_key(r, key);
         } else {
             self.row_overflow += 1;
         }
@@ -1637,6 +1674,7 @@ impl LowLevelMpc {
     fn push_state_row(
         &mut self,
         k: usize,
+        idx: usize,
         hi: usize,
         states: &[(usize, f64)],
         inputs: &[(usize, f64)],
@@ -1654,6 +1692,7 @@ impl LowLevelMpc {
             row[c] += v;
         }
         row[0] = -1.0;
+        self.qp.set_key(r, row_key(RowKind::State, k, idx));
     }
 
     /// (4.9)–(4.14) for the footprint circle nearest the obstacle at the linearisation point.
@@ -1754,5 +1793,13 @@ impl LowLevelMpc {
         let row = self.qp.row_mut(r);
         row[ns..hi].copy_from_slice(&self.qbuf[ns..hi]);
         row[slack] = -1.0;
+        // Keyed by obstacle (static position in the selection, or moving position after all
+        // static ones) and step, so the hint follows the obstacle when rows before it change.
+        let obstacle = if slack <= self.n_static {
+            slack - 1
+        } else {
+            MAX_QP_STATIC + slack - 1 - self.n_static
+        };
+        self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
     }
 }

@@ -73,13 +73,17 @@ pub struct DenseQp {
     pub lo: Vec<usize>,
     /// One past the last column that may be non-zero in each row.
     pub hi: Vec<usize>,
+    /// Identity of each row across successive problems (the warm-start hint is kept as keys,
+    /// so a row that moved to another index is still found). Defaults to the row index; a
+    /// caller that sets keys keeps them strictly increasing in row order.
+    pub key: Vec<u32>,
 }
 
 impl DenseQp {
     /// Buffers for at most `cap_n` variables and `cap_m` rows.
     ///
     /// # Memory allocation
-    /// `cap_n² + cap_m·cap_n + 2 cap_n + 3 cap_m` words.
+    /// `cap_n² + cap_m·cap_n + 2 cap_n + 4 cap_m` words.
     pub fn new(cap_n: usize, cap_m: usize) -> Self {
         Self {
             cap_n,
@@ -92,6 +96,7 @@ impl DenseQp {
             b: vec![0.0; cap_m],
             lo: vec![0; cap_m],
             hi: vec![0; cap_m],
+            key: vec![0; cap_m],
         }
     }
 
@@ -144,7 +149,20 @@ impl DenseQp {
         self.lo[i] = lo;
         self.hi[i] = hi;
         self.b[i] = b;
+        self.key[i] = i as u32;
         Some(i)
+    }
+
+    /// Sets the key of row `i` (see [`Self::key`]).
+    #[inline]
+    pub fn set_key(&mut self, i: usize, key: u32) {
+        self.key[i] = key;
+    }
+
+    /// The row with key `key`, if any (keys increasing in row order).
+    #[inline]
+    pub fn row_of_key(&self, key: u32) -> Option<usize> {
+        self.key[..self.m].binary_search(&key).ok()
     }
 
     /// Row `i` of `A` (full width `n`).
@@ -163,12 +181,11 @@ impl DenseQp {
     /// `aᵢ · z` over the row's span.
     #[inline]
     pub fn row_dot(&self, i: usize, z: &[f64]) -> f64 {
-        let r = &self.a[i * self.cap_n..];
-        let mut s = 0.0;
-        for k in self.lo[i]..self.hi[i] {
-            s += r[k] * z[k];
-        }
-        s
+        let (lo, hi) = (self.lo[i], self.hi[i]);
+        dot(
+            &self.a[i * self.cap_n + lo..i * self.cap_n + hi],
+            &z[lo..hi],
+        )
     }
 
     /// `½ zᵀ H z + gᵀ z`.
@@ -214,8 +231,9 @@ pub struct QpResult {
 pub struct ActiveSetSolver {
     cap_n: usize,
     cap_m: usize,
-    /// `J = L⁻ᵀ` then rotated; `n × n`, stride `cap_n`.
-    j: Vec<f64>,
+    /// `Jᵀ` with `J = L⁻ᵀ` then rotated; `n × n`, stride `cap_n`. Stored transposed so that
+    /// the columns of `J` the Givens rotations and `Jᵀn⁺` work on are contiguous rows.
+    jt: Vec<f64>,
     /// Upper-triangular `R`, stride `cap_n`.
     r: Vec<f64>,
     /// Cholesky factor work space.
@@ -234,7 +252,8 @@ pub struct ActiveSetSolver {
     eval_at: Vec<f64>,
     is_active: Vec<bool>,
     excluded: Vec<bool>,
-    hint: Vec<usize>,
+    /// Keys ([`DenseQp::key`]) of the rows active at the last solve.
+    hint: Vec<u32>,
     hint_len: usize,
     q: usize,
     r_norm: f64,
@@ -251,7 +270,7 @@ impl ActiveSetSolver {
         Self {
             cap_n,
             cap_m,
-            j: vec![0.0; cap_n * cap_n],
+            jt: vec![0.0; cap_n * cap_n],
             r: vec![0.0; cap_n * cap_n],
             l: vec![0.0; cap_n * cap_n],
             d: vec![0.0; cap_n],
@@ -294,11 +313,6 @@ impl ActiveSetSolver {
         self.hint_len = 0;
     }
 
-    #[inline]
-    fn jm(&self, i: usize, k: usize) -> f64 {
-        self.j[i * self.cap_n + k]
-    }
-
     /// Solves `qp`. When `warm` is set, the rows active at the previous solve are tried first
     /// (a hint only: the answer is the same, the path to it is usually shorter).
     pub fn solve(&mut self, qp: &DenseQp, max_iterations: u32, warm: bool) -> QpResult {
@@ -317,23 +331,23 @@ impl ActiveSetSolver {
         if !warm {
             self.hint_len = 0;
         }
-        // Keep the hint from the previous solve, then reset the active set.
-        let hint_len = self.hint_len.min(self.q).min(self.hint.len());
-        for k in 0..hint_len {
-            self.hint[k] = self.active[k];
-        }
+        // The hint (keys of the previous active rows) is mapped to rows of this problem.
+        let hint_len = self.hint_len.min(self.hint.len());
         self.hint_len = 0;
         self.q = 0;
         self.r_norm = 1.0;
 
-        // Cholesky H = L Lᵀ (lower).
+        // Cholesky H = L Lᵀ (lower, row-major: every inner product runs along two rows).
         for i in 0..n {
+            let (done, cur) = self.l.split_at_mut(i * cn);
+            let li = &mut cur[..n];
             for k in 0..=i {
-                let mut s = qp.h_at(i, k);
-                for p in 0..k {
-                    s -= self.l[i * cn + p] * self.l[k * cn + p];
-                }
-                if i == k {
+                let s = if k < i {
+                    qp.h_at(i, k) - dot(&li[..k], &done[k * cn..k * cn + k])
+                } else {
+                    qp.h_at(i, i) - dot(&li[..i], &li[..i])
+                };
+                if k == i {
                     if s.is_nan() || s <= 1e-14 * qp.h_at(i, i).abs().max(1e-300) {
                         return fail(if s.is_finite() {
                             QpStatus::NotConvex
@@ -341,53 +355,41 @@ impl ActiveSetSolver {
                             QpStatus::NonFinite
                         });
                     }
-                    self.l[i * cn + i] = s.sqrt();
+                    li[i] = s.sqrt();
                 } else {
-                    self.l[i * cn + k] = s / self.l[k * cn + k];
+                    li[k] = s / done[k * cn + k];
                 }
             }
         }
-        // J = L⁻ᵀ: solve Lᵀ J = I column by column (J upper triangular).
+        // Jᵀ = L⁻¹ (lower triangular), row by row: row i = (eᵢ − Σ_{p<i} L[i][p] row p) / L[i][i].
         for i in 0..n {
-            self.j[i * cn..i * cn + n].fill(0.0);
-        }
-        for col in 0..n {
-            // Lᵀ J[:,col] = e_col: back substitution, Lᵀ is upper triangular.
-            for i in (0..=col).rev() {
-                let mut s = if i == col { 1.0 } else { 0.0 };
-                for p in i + 1..=col {
-                    s -= self.l[p * cn + i] * self.j[p * cn + col];
+            let (done, cur) = self.jt.split_at_mut(i * cn);
+            let row = &mut cur[..n];
+            row.fill(0.0);
+            let lii = self.l[i * cn + i];
+            for p in 0..i {
+                let f = -self.l[i * cn + p] / lii;
+                if f != 0.0 {
+                    axpy(&mut row[..=p], f, &done[p * cn..p * cn + p + 1]);
                 }
-                self.j[i * cn + col] = s / self.l[i * cn + i];
             }
+            row[i] = 1.0 / lii;
         }
         // Unconstrained minimum x = -J Jᵀ g.
         for k in 0..n {
-            let mut s = 0.0;
-            for i in 0..=k {
-                s += self.jm(i, k) * qp.g[i];
-            }
-            self.d[k] = s;
+            self.d[k] = dot(&self.jt[k * cn..k * cn + k + 1], &qp.g[..k + 1]);
         }
-        for i in 0..n {
-            let mut s = 0.0;
-            for k in i..n {
-                s += self.jm(i, k) * self.d[k];
-            }
-            self.x[i] = -s;
+        self.x[..n].fill(0.0);
+        for k in 0..n {
+            let f = -self.d[k];
+            axpy(&mut self.x[..k + 1], f, &self.jt[k * cn..k * cn + k + 1]);
         }
-        for i in 0..m {
-            self.is_active[i] = false;
-            self.excluded[i] = false;
-            let r = qp.row(i);
-            let mut nn = 0.0;
-            for k in qp.lo[i]..qp.hi[i] {
-                nn += r[k] * r[k];
-            }
-            self.row_norm[i] = nn.sqrt();
-            self.s[i] = f64::NEG_INFINITY;
-            self.eval_at[i] = 0.0;
-        }
+        // Rows: the slack of a row and its norm (for the screening bound) are computed at its
+        // first evaluation (`s = -∞` marks a row not evaluated yet).
+        self.is_active[..m].fill(false);
+        self.excluded[..m].fill(false);
+        self.s[..m].fill(f64::NEG_INFINITY);
+        self.eval_at[..m].fill(0.0);
         // Screening: |Δsᵢ| ≤ ‖aᵢ‖ ‖Δx‖ ≤ ‖aᵢ‖ (travel − eval_at[i]), so a row whose last slack
         // exceeds that bound cannot be violated and is not re-evaluated.
         let mut travel = 0.0f64;
@@ -402,12 +404,13 @@ impl ActiveSetSolver {
             let mut ip = usize::MAX;
             let mut worst = 0.0;
             while hint_pos < hint_len {
-                let i = self.hint[hint_pos];
+                let key = self.hint[hint_pos];
                 hint_pos += 1;
-                if i < m && !self.is_active[i] && !self.excluded[i] {
-                    let si = qp.b[i] - qp.row_dot(i, &self.x);
-                    self.s[i] = si;
-                    self.eval_at[i] = travel;
+                let Some(i) = qp.row_of_key(key) else {
+                    continue;
+                };
+                if !self.is_active[i] && !self.excluded[i] {
+                    let si = self.eval_row(qp, i, travel);
                     if si < -self.feas_tol * (1.0 + qp.b[i].abs()) {
                         ip = i;
                         break;
@@ -422,9 +425,7 @@ impl ActiveSetSolver {
                     if self.s[i] - self.row_norm[i] * (travel - self.eval_at[i]) > 0.0 {
                         continue;
                     }
-                    let si = qp.b[i] - qp.row_dot(i, &self.x);
-                    self.s[i] = si;
-                    self.eval_at[i] = travel;
+                    let si = self.eval_row(qp, i, travel);
                     let scaled = si / (1.0 + qp.b[i].abs());
                     if scaled < -self.feas_tol && scaled < worst {
                         worst = scaled;
@@ -438,13 +439,12 @@ impl ActiveSetSolver {
             if !self.s[ip].is_finite() {
                 return self.finish(qp, QpStatus::NonFinite, iterations);
             }
-            // n⁺ = -a_ip (the GI form is n·x ≥ b').
-            for k in 0..n {
-                self.np[k] = 0.0;
-            }
+            // n⁺ = -a_ip (the GI form is n·x ≥ b'), zero outside the row's span.
+            let (lo, hi) = (qp.lo[ip], qp.hi[ip]);
+            self.np[..n].fill(0.0);
             {
                 let row = qp.row(ip);
-                for k in qp.lo[ip]..qp.hi[ip] {
+                for k in lo..hi {
                     self.np[k] = -row[k];
                 }
             }
@@ -457,22 +457,17 @@ impl ActiveSetSolver {
                 let q = self.q;
                 // d = Jᵀ n⁺ over the row's span.
                 for k in 0..n {
-                    let mut s = 0.0;
-                    for i in qp.lo[ip]..qp.hi[ip] {
-                        s += self.j[i * cn + k] * self.np[i];
-                    }
-                    self.d[k] = s;
+                    self.d[k] = dot(&self.jt[k * cn + lo..k * cn + hi], &self.np[lo..hi]);
                 }
                 // z = J₂ d₂ (primal step direction).
-                let mut zz = 0.0;
-                for i in 0..n {
-                    let mut s = 0.0;
-                    for k in q..n {
-                        s += self.j[i * cn + k] * self.d[k];
+                self.z[..n].fill(0.0);
+                for k in q..n {
+                    let f = self.d[k];
+                    if f != 0.0 {
+                        axpy(&mut self.z[..n], f, &self.jt[k * cn..k * cn + n]);
                     }
-                    self.z[i] = s;
-                    zz += s * s;
                 }
+                let zz = dot(&self.z[..n], &self.z[..n]);
                 // r = R⁻¹ d₁ (dual step direction).
                 for i in (0..q).rev() {
                     let mut s = self.d[i];
@@ -495,7 +490,7 @@ impl ActiveSetSolver {
                 }
                 // Full step: makes row ip active.
                 let t2 = if zz > f64::EPSILON {
-                    let znp: f64 = (0..n).map(|k| self.z[k] * self.np[k]).sum();
+                    let znp = dot(&self.z[lo..hi], &self.np[lo..hi]);
                     if znp > 0.0 {
                         -self.s[ip] / znp
                     } else {
@@ -542,18 +537,39 @@ impl ActiveSetSolver {
                 }
                 // Partial step: drop l, ip stays the candidate.
                 self.drop_constraint(l, n);
-                self.s[ip] = qp.b[ip] - qp.row_dot(ip, &self.x);
-                self.eval_at[ip] = travel;
+                self.eval_row(qp, ip, travel);
             }
         }
-        self.polish(qp);
+        self.polish(qp, travel);
         self.finish(qp, QpStatus::Optimal, iterations)
+    }
+
+    /// Evaluates the slack `bᵢ − aᵢ·x` of row `i` at path length `travel` (and its norm at the
+    /// row's first evaluation of this solve).
+    #[inline]
+    fn eval_row(&mut self, qp: &DenseQp, i: usize, travel: f64) -> f64 {
+        let (lo, hi) = (qp.lo[i], qp.hi[i]);
+        let r = &qp.a[i * self.cap_n + lo..i * self.cap_n + hi];
+        let x = &self.x[lo..hi];
+        let ax = if self.s[i] == f64::NEG_INFINITY {
+            let (ax, nn) = dot_and_norm2(r, x);
+            self.row_norm[i] = nn.sqrt();
+            ax
+        } else {
+            dot(r, x)
+        };
+        let si = qp.b[i] - ax;
+        self.s[i] = si;
+        self.eval_at[i] = travel;
+        si
     }
 
     /// Recomputes the optimum of the final active set in one shot, `x = J₁R⁻ᵀb'_A − J₂J₂ᵀg`
     /// (the closed form behind the GI steps), which removes the round-off accumulated over many
-    /// steps. Kept only when it is feasible and not worse.
-    fn polish(&mut self, qp: &DenseQp) {
+    /// steps. Kept only when it is feasible and not worse. The feasibility check uses the
+    /// screening bound of the solve: a row whose last slack exceeds
+    /// `‖aᵢ‖ (travel since its evaluation + ‖x_polished − x‖)` is feasible at the polished point.
+    fn polish(&mut self, qp: &DenseQp, travel: f64) {
         let n = qp.n;
         let q = self.q;
         let cn = self.cap_n;
@@ -567,28 +583,29 @@ impl ActiveSetSolver {
         }
         // d₂ = J₂ᵀ g
         for k in q..n {
-            let mut s = 0.0;
-            for i in 0..n {
-                s += self.j[i * cn + k] * qp.g[i];
-            }
-            self.d[k] = s;
+            self.d[k] = dot(&self.jt[k * cn..k * cn + n], &qp.g[..n]);
         }
-        for i in 0..n {
-            let mut s = 0.0;
-            for k in 0..q {
-                s += self.j[i * cn + k] * self.rr[k];
-            }
-            for k in q..n {
-                s -= self.j[i * cn + k] * self.d[k];
-            }
-            self.z[i] = s;
+        self.z[..n].fill(0.0);
+        for k in 0..n {
+            let f = if k < q { self.rr[k] } else { -self.d[k] };
+            axpy(&mut self.z[..n], f, &self.jt[k * cn..k * cn + n]);
         }
         if self.z[..n].iter().any(|v| !v.is_finite()) {
             return;
         }
-        let tol = |b: f64| self.feas_tol * (1.0 + b.abs());
+        let mut dz2 = 0.0;
+        for k in 0..n {
+            dz2 += (self.z[k] - self.x[k]) * (self.z[k] - self.x[k]);
+        }
+        let dz = dz2.sqrt();
         for i in 0..qp.m {
-            if qp.row_dot(i, &self.z) - qp.b[i] > tol(qp.b[i]) {
+            let tol = self.feas_tol * (1.0 + qp.b[i].abs());
+            if !self.is_active[i]
+                && self.s[i] - self.row_norm[i] * (travel - self.eval_at[i] + dz) > 0.0
+            {
+                continue;
+            }
+            if qp.row_dot(i, &self.z) - qp.b[i] > tol {
                 return;
             }
         }
@@ -599,6 +616,9 @@ impl ActiveSetSolver {
 
     fn finish(&mut self, qp: &DenseQp, status: QpStatus, iterations: u32) -> QpResult {
         self.hint_len = self.q.min(self.hint.len());
+        for k in 0..self.hint_len {
+            self.hint[k] = qp.key[self.active[k]];
+        }
         let objective = qp.objective(&self.x);
         let status = if status == QpStatus::Optimal
             && (!objective.is_finite() || self.x[..qp.n].iter().any(|v| !v.is_finite()))
@@ -637,12 +657,14 @@ impl ActiveSetSolver {
             } else {
                 self.d[jj - 1] = h;
             }
-            for k in 0..n {
-                let t1 = self.j[k * cn + jj - 1];
-                let t2 = self.j[k * cn + jj];
-                self.j[k * cn + jj - 1] = cc * t1 + ss * t2;
-                self.j[k * cn + jj] = ss * t1 - cc * t2;
-            }
+            // Columns jj-1 and jj of J are rows of Jᵀ.
+            let (a, b) = self.jt.split_at_mut(jj * cn);
+            rotate(
+                &mut a[(jj - 1) * cn..(jj - 1) * cn + n],
+                &mut b[..n],
+                cc,
+                ss,
+            );
         }
         self.q = q + 1;
         for i in 0..=q {
@@ -708,13 +730,73 @@ impl ActiveSetSolver {
                 self.r[jj * cn + col] = cc * t1 + ss * t2;
                 self.r[(jj + 1) * cn + col] = ss * t1 - cc * t2;
             }
-            for row in 0..n {
-                let t1 = self.j[row * cn + jj];
-                let t2 = self.j[row * cn + jj + 1];
-                self.j[row * cn + jj] = cc * t1 + ss * t2;
-                self.j[row * cn + jj + 1] = ss * t1 - cc * t2;
-            }
+            let (a, b) = self.jt.split_at_mut((jj + 1) * cn);
+            rotate(&mut a[jj * cn..jj * cn + n], &mut b[..n], cc, ss);
         }
+    }
+}
+
+/// `a · b` (equal lengths) with four partial sums, so the loop pipelines and vectorises.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut acc = [0.0f64; 4];
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// `(a · b, a · a)` in one pass.
+#[inline]
+fn dot_and_norm2(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut acc = [0.0f64; 4];
+    let mut nrm = [0.0f64; 4];
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+            nrm[l] += x[l] * x[l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    let mut nn = (nrm[0] + nrm[1]) + (nrm[2] + nrm[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+        nn += x * x;
+    }
+    (s, nn)
+}
+
+/// `y += f x` (equal lengths).
+#[inline]
+fn axpy(y: &mut [f64], f: f64, x: &[f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += f * xi;
+    }
+}
+
+/// Givens rotation of two vectors: `(a, b) ← (c a + s b, s a − c b)`.
+#[inline]
+fn rotate(a: &mut [f64], b: &mut [f64], c: f64, s: f64) {
+    for (ai, bi) in a.iter_mut().zip(b.iter_mut()) {
+        let (t1, t2) = (*ai, *bi);
+        *ai = c * t1 + s * t2;
+        *bi = s * t1 - c * t2;
     }
 }
 
@@ -751,6 +833,49 @@ mod tests {
             "{x:?}"
         );
         assert!(s.active_duals().iter().all(|&u| u >= -1e-12));
+    }
+
+    #[test]
+    fn hint_follows_keys_when_rows_move() {
+        // min ‖z − (2, 2, 2)‖² s.t. z0 ≤ 1, z1 ≤ 1 (both active), then the same problem with
+        // an inactive row z2 ≤ 10 pushed first: the hint (keys 10 and 11) still names the
+        // two active rows although their indices moved, so the warm solve adds exactly them.
+        let build = |extra: bool| {
+            let mut qp = DenseQp::new(3, 4);
+            qp.reset(3);
+            for i in 0..3 {
+                qp.h_add(i, i, 2.0);
+                qp.g[i] = -4.0;
+            }
+            if extra {
+                let r = qp.push_row(2, 3, 10.0).unwrap();
+                qp.row_mut(r)[2] = 1.0;
+                qp.set_key(r, 5);
+            }
+            for (c, key) in [(0, 10), (1, 11)] {
+                let r = qp.push_row(c, c + 1, 1.0).unwrap();
+                qp.row_mut(r)[c] = 1.0;
+                qp.set_key(r, key);
+            }
+            qp
+        };
+        let mut s = ActiveSetSolver::new(3, 4);
+        let cold = s.solve(&build(false), 50, false);
+        assert_eq!((cold.status, cold.active), (QpStatus::Optimal, 2));
+        let moved = build(true);
+        assert_eq!(moved.row_of_key(10), Some(1));
+        let warm = s.solve(&moved, 50, true);
+        assert_eq!(
+            (warm.status, warm.active, warm.iterations),
+            (QpStatus::Optimal, 2, 2)
+        );
+        let x = s.solution();
+        assert!(
+            (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12 && (x[2] - 2.0).abs() < 1e-12
+        );
+        let mut rows = s.active_rows().to_vec();
+        rows.sort_unstable();
+        assert_eq!(rows, [1, 2]);
     }
 
     #[test]
