@@ -1349,13 +1349,15 @@ impl LowLevelMpc {
             for i in 0..NX {
                 next[i * cn..i * cn + nz].fill(0.0);
             }
-            for col in ns..hi_prev {
-                for i in 0..NX {
-                    let mut s = 0.0;
-                    for p in 0..NX {
-                        s += a[(i, p)] * cur[p * cn + col];
+            // next[i] = Σ_p A[i][p] cur[p] over the columns in use (row-wise, same sums).
+            for i in 0..NX {
+                let row = &mut next[i * cn + ns..i * cn + hi_prev];
+                for p in 0..NX {
+                    let aip = a[(i, p)];
+                    let src = &cur[p * cn + ns..p * cn + hi_prev];
+                    for (v, &c) in row.iter_mut().zip(src) {
+                        *v += aip * c;
                     }
-                    next[i * cn + col] = s;
                 }
             }
             let base = ns + 3 * blk;
@@ -1417,16 +1419,17 @@ impl LowLevelMpc {
                     ns,
                     hi,
                 );
+                let qbuf = &self.qbuf;
                 for i in ns..hi {
-                    let qi = self.qbuf[i];
+                    let qi = qbuf[i];
                     if qi == 0.0 {
                         continue;
                     }
                     let w2 = 2.0 * w * qi;
                     self.qp.g[i] += w2 * e0;
-                    let row = &mut self.qp.h[i * cn..];
-                    for j in i..hi {
-                        row[j] += w2 * self.qbuf[j];
+                    let row = &mut self.qp.h[i * cn + i..i * cn + hi];
+                    for (hj, &qj) in row.iter_mut().zip(&qbuf[i..hi]) {
+                        *hj += w2 * qj;
                     }
                 }
             }
@@ -1654,9 +1657,9 @@ impl LowLevelMpc {
             if c == 0.0 {
                 continue;
             }
-            let g = &self.gmat[(k * NX + st) * cn..];
-            for col in ns..hi {
-                self.qbuf[col] += c * g[col];
+            let g = &self.gmat[(k * NX + st) * cn + ns..(k * NX + st) * cn + hi];
+            for (q, &gv) in self.qbuf[ns..hi].iter_mut().zip(g) {
+                *q += c * gv;
             }
         }
     }

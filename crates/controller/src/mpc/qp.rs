@@ -193,11 +193,7 @@ impl DenseQp {
         let n = self.n;
         let mut f = 0.0;
         for i in 0..n {
-            let hr = &self.h[i * self.cap_n..i * self.cap_n + n];
-            let mut hz = 0.0;
-            for j in 0..n {
-                hz += hr[j] * z[j];
-            }
+            let hz = dot(&self.h[i * self.cap_n..i * self.cap_n + n], &z[..n]);
             f += z[i] * (0.5 * hz + self.g[i]);
         }
         f
@@ -246,10 +242,11 @@ pub struct ActiveSetSolver {
     active: Vec<usize>,
     x: Vec<f64>,
     s: Vec<f64>,
-    /// ‖aᵢ‖ of every row, for the screening bound.
-    row_norm: Vec<f64>,
-    /// Path length `Σ t‖z‖` of the iterate when row i's slack was last evaluated.
-    eval_at: Vec<f64>,
+    /// `1/‖aᵢ‖` of every row evaluated in this solve, for the screening bound.
+    inv_norm: Vec<f64>,
+    /// Screening: row i cannot be violated while the path length `Σ t‖z‖` of the iterate is
+    /// below `reach[i]` (`+∞` for active and excluded rows, `-∞` for rows to evaluate).
+    reach: Vec<f64>,
     is_active: Vec<bool>,
     excluded: Vec<bool>,
     /// Keys ([`DenseQp::key`]) of the rows active at the last solve.
@@ -281,8 +278,8 @@ impl ActiveSetSolver {
             active: vec![0; cap_n + 1],
             x: vec![0.0; cap_n],
             s: vec![0.0; cap_m],
-            row_norm: vec![0.0; cap_m],
-            eval_at: vec![0.0; cap_m],
+            inv_norm: vec![0.0; cap_m],
+            reach: vec![0.0; cap_m],
             is_active: vec![false; cap_m],
             excluded: vec![false; cap_m],
             hint: vec![0; cap_n],
@@ -389,9 +386,9 @@ impl ActiveSetSolver {
         self.is_active[..m].fill(false);
         self.excluded[..m].fill(false);
         self.s[..m].fill(f64::NEG_INFINITY);
-        self.eval_at[..m].fill(0.0);
-        // Screening: |Δsᵢ| ≤ ‖aᵢ‖ ‖Δx‖ ≤ ‖aᵢ‖ (travel − eval_at[i]), so a row whose last slack
-        // exceeds that bound cannot be violated and is not re-evaluated.
+        self.reach[..m].fill(f64::NEG_INFINITY);
+        // Screening: |Δsᵢ| ≤ ‖aᵢ‖ ‖Δx‖ ≤ ‖aᵢ‖ (travel − travel at the evaluation), so a row
+        // whose last slack sᵢ > 0 stays feasible until travel reaches that point + sᵢ/‖aᵢ‖.
         let mut travel = 0.0f64;
         for v in self.u[..=n].iter_mut() {
             *v = 0.0;
@@ -419,17 +416,17 @@ impl ActiveSetSolver {
             }
             if ip == usize::MAX {
                 for i in 0..m {
-                    if self.is_active[i] || self.excluded[i] {
-                        continue;
-                    }
-                    if self.s[i] - self.row_norm[i] * (travel - self.eval_at[i]) > 0.0 {
+                    if travel < self.reach[i] {
                         continue;
                     }
                     let si = self.eval_row(qp, i, travel);
-                    let scaled = si / (1.0 + qp.b[i].abs());
-                    if scaled < -self.feas_tol && scaled < worst {
-                        worst = scaled;
-                        ip = i;
+                    let scale = 1.0 + qp.b[i].abs();
+                    if si < -self.feas_tol * scale {
+                        let scaled = si / scale;
+                        if scaled < worst {
+                            worst = scaled;
+                            ip = i;
+                        }
                     }
                 }
             }
@@ -533,6 +530,7 @@ impl ActiveSetSolver {
                         self.drop_constraint(self.q - 1, n);
                         self.excluded[ip] = true;
                     }
+                    self.reach[ip] = f64::INFINITY;
                     continue 'outer;
                 }
                 // Partial step: drop l, ip stays the candidate.
@@ -553,14 +551,19 @@ impl ActiveSetSolver {
         let x = &self.x[lo..hi];
         let ax = if self.s[i] == f64::NEG_INFINITY {
             let (ax, nn) = dot_and_norm2(r, x);
-            self.row_norm[i] = nn.sqrt();
+            self.inv_norm[i] = 1.0 / nn.sqrt();
             ax
         } else {
             dot(r, x)
         };
         let si = qp.b[i] - ax;
         self.s[i] = si;
-        self.eval_at[i] = travel;
+        // NaN and non-positive slacks are evaluated again at every scan.
+        self.reach[i] = if si > 0.0 {
+            travel + si * self.inv_norm[i]
+        } else {
+            f64::NEG_INFINITY
+        };
         si
     }
 
@@ -600,9 +603,7 @@ impl ActiveSetSolver {
         let dz = dz2.sqrt();
         for i in 0..qp.m {
             let tol = self.feas_tol * (1.0 + qp.b[i].abs());
-            if !self.is_active[i]
-                && self.s[i] - self.row_norm[i] * (travel - self.eval_at[i] + dz) > 0.0
-            {
+            if !self.is_active[i] && !self.excluded[i] && travel + dz < self.reach[i] {
                 continue;
             }
             if qp.row_dot(i, &self.z) - qp.b[i] > tol {
@@ -643,7 +644,7 @@ impl ActiveSetSolver {
         for jj in (q + 1..n).rev() {
             let mut cc = self.d[jj - 1];
             let mut ss = self.d[jj];
-            let h = cc.hypot(ss);
+            let h = (cc * cc + ss * ss).sqrt();
             if h == 0.0 {
                 continue;
             }
@@ -691,6 +692,7 @@ impl ActiveSetSolver {
         let removed = self.active[k];
         if removed < self.is_active.len() {
             self.is_active[removed] = false;
+            self.reach[removed] = f64::NEG_INFINITY;
         }
         for i in k..q - 1 {
             self.active[i] = self.active[i + 1];
@@ -710,7 +712,7 @@ impl ActiveSetSolver {
         for jj in k..q {
             let mut cc = self.r[jj * cn + jj];
             let mut ss = self.r[(jj + 1) * cn + jj];
-            let h = cc.hypot(ss);
+            let h = (cc * cc + ss * ss).sqrt();
             if h == 0.0 {
                 continue;
             }
