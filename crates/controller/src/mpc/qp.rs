@@ -156,6 +156,7 @@ impl DenseQp {
     /// Sets the key of row `i` (see [`Self::key`]).
     #[inline]
     pub fn set_key(&mut self, i: usize, key: u32) {
+        debug_assert!(i == 0 || self.key[i - 1] < key, "row keys must increase");
         self.key[i] = key;
     }
 
