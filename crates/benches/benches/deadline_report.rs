@@ -14,7 +14,7 @@ use ipc_types::{PathMsg, PathStatus, SensorFrame};
 use plant_sim::Plant;
 use std::time::Instant;
 
-const SCENARIOS: [&str; 8] = [
+const SCENARIOS: [&str; 9] = [
     "crossing_left",
     "crossing_right",
     "oncoming",
@@ -23,6 +23,8 @@ const SCENARIOS: [&str; 8] = [
     "method2",
     "method3",
     "method4",
+    // The load case: 10 static and 3 moving obstacles.
+    "busy_road",
 ];
 
 struct Recording {
