@@ -103,18 +103,7 @@ fn run(args: &Args) -> Result<(), String> {
         if let Some(c) = &mut can_in {
             c.wait_tick(t0, Duration::from_secs(30))?;
         } else {
-            loop {
-                let ok = actuation
-                    .recv_timeout(&mut cmd, Duration::from_secs(30))
-                    .map_err(|_| "actuation service gone")?;
-                if !ok {
-                    return Err("no actuation for the initial frame within 30 s: is the controller running?".into());
-                }
-                if cmd.tick == plant.tick() {
-                    latest = Some(cmd);
-                    break;
-                }
-            }
+            latest = Some(answer_to(&actuation, plant.tick(), &mut cmd)?);
         }
     }
     let t_start = process::monotonic_ns();
@@ -151,19 +140,7 @@ fn run(args: &Args) -> Result<(), String> {
             latest.filter(|c| c.tick + 3 > k)
         } else {
             // Lockstep: wait for the answer to tick k.
-            loop {
-                let ok = actuation
-                    .recv_timeout(&mut cmd, Duration::from_secs(30))
-                    .map_err(|_| "actuation service gone")?;
-                if !ok {
-                    return Err(format!(
-                        "no actuation for tick {k} within 30 s: controller is gone"
-                    ));
-                }
-                if cmd.tick == k {
-                    break Some(cmd);
-                }
-            }
+            Some(answer_to(&actuation, k, &mut cmd)?)
         };
         let outcome = plant.advance(fresh.as_ref(), &mut frame);
         plant.fill_truth(&mut truth);
@@ -171,6 +148,27 @@ fn run(args: &Args) -> Result<(), String> {
         sensors.send(&frame).map_err(|_| "sensor send failed")?;
         if outcome != Outcome::Running {
             return Ok(());
+        }
+    }
+}
+
+/// Waits (up to 30 s) for the controller's answer to tick `k`, skipping older answers.
+fn answer_to(
+    actuation: &Inbox<Actuation>,
+    k: u64,
+    cmd: &mut Actuation,
+) -> Result<Actuation, String> {
+    loop {
+        let ok = actuation
+            .recv_timeout(cmd, Duration::from_secs(30))
+            .map_err(|_| "actuation service gone")?;
+        if !ok {
+            return Err(format!(
+                "no actuation for tick {k} within 30 s: is the controller running?"
+            ));
+        }
+        if cmd.tick == k {
+            return Ok(*cmd);
         }
     }
 }
