@@ -558,35 +558,45 @@ impl MapBuilder {
         let mut info = Info::default();
         info.add(x, y, cov);
         self.counters.from_tracker += 1;
-        if let Some(di) = self.duplicate_of(x, y, radius) {
-            self.entries[di].absorb(&info, radius, hits);
+        if !self.enter(&info, radius * hits as f64, hits) {
+            self.counters.map_overflow += 1;
+        }
+    }
+
+    /// Enters a static obstacle observed as `info` with `hits` detections whose radii sum to
+    /// `radius_sum`: merged into a mapped obstacle it overlaps, else a new entry (a new
+    /// version). False when the map is full (nothing changed, nothing counted).
+    fn enter(&mut self, info: &Info, radius_sum: f64, hits: u32) -> bool {
+        let (x, y) = info.mean();
+        let r = radius_sum / hits as f64;
+        if let Some(di) = self.duplicate_of(x, y, r) {
+            self.entries[di].absorb(info, r, hits);
             self.counters.merged += 1;
             self.republish_if_moved(di);
         } else if self.count < MAX_MAP_OBSTACLES {
-            let e = &mut self.entries[self.count];
-            *e = Entry {
-                info,
-                radius_sum: radius * hits as f64,
+            self.entries[self.count] = Entry {
+                info: *info,
+                radius_sum,
                 hits,
                 cx: x,
                 cy: y,
-                r: radius,
+                r,
                 published: MapObstacle {
                     x,
                     y,
-                    radius,
+                    radius: r,
                     id: self.next_id,
                     hits,
                 },
             };
-            e.refresh();
             self.next_id += 1;
             self.count += 1;
             self.bump_version();
             self.counters.entered += 1;
         } else {
-            self.counters.map_overflow += 1;
+            return false;
         }
+        true
     }
 
     /// Associates `g` with a candidate or starts one (the velocity least squares uses `g`
@@ -665,34 +675,7 @@ impl MapBuilder {
                     || (c.hits >= self.p.confirm_hits
                         && c.last_t - c.first_t >= self.p.confirm_min_age_s));
             if static_ok {
-                let (x, y) = c.info.mean();
-                let r = c.radius_sum / c.hits as f64;
-                if let Some(di) = self.duplicate_of(x, y, r) {
-                    self.entries[di].absorb(&c.info, r, c.hits);
-                    self.counters.merged += 1;
-                    self.candidates[ci].active = false;
-                    self.republish_if_moved(di);
-                } else if self.count < MAX_MAP_OBSTACLES {
-                    let e = &mut self.entries[self.count];
-                    *e = Entry {
-                        info: c.info,
-                        radius_sum: c.radius_sum,
-                        hits: c.hits,
-                        cx: x,
-                        cy: y,
-                        r,
-                        published: MapObstacle {
-                            x,
-                            y,
-                            radius: r,
-                            id: self.next_id,
-                            hits: c.hits,
-                        },
-                    };
-                    self.next_id += 1;
-                    self.count += 1;
-                    self.bump_version();
-                    self.counters.entered += 1;
+                if self.enter(&c.info, c.radius_sum, c.hits) {
                     self.candidates[ci].active = false;
                 } else if !c.overflowed {
                     // Kept (so its detections do not start new candidates), counted once.
