@@ -39,10 +39,13 @@ pub struct RunRecord {
     pub states: Vec<ControllerState>,
     /// True positions of each moving obstacle, every 10 ticks (id, x, y).
     pub moving: Vec<(u32, f64, f64)>,
-    /// Lateral error from the followed path per tick [m].
+    /// The controller's lateral error (of its position estimate) from the followed path, per
+    /// tick [m].
     pub lateral_errors: Vec<f64>,
     /// Points (x, y) of every new path received, in order.
     pub paths: Vec<Vec<(f64, f64)>>,
+    /// Every new path received, in order (for the true trajectory's lateral deviation).
+    pub path_msgs: Vec<Box<PathMsg>>,
     /// Plan requests seen.
     pub requests: u64,
     /// Answers by status: new, keep, none.
@@ -113,6 +116,7 @@ impl RunRecord {
                 self.answers[0] += 1;
                 self.paths
                     .push(p.points().iter().map(|q| (q.x, q.y)).collect());
+                self.path_msgs.push(Box::new(*p));
             }
             PathStatus::KeepCurrent => self.answers[1] += 1,
             PathStatus::NoPath => self.answers[2] += 1,
@@ -338,13 +342,19 @@ pub struct MovingTrackingReport {
     pub ct_prediction_error_max_m: f64,
 }
 
-/// Path tracking figures.
+/// Path tracking figures, over the ticks that follow a path.
 #[derive(Debug, Serialize)]
 pub struct TrackingReport {
-    /// RMS lateral deviation from the followed path [m].
+    /// RMS lateral deviation of the true trajectory from the followed path [m]: control error
+    /// plus the position estimate's lateral error.
     pub lateral_rms_m: f64,
-    /// Largest lateral deviation [m].
+    /// Largest lateral deviation of the true trajectory [m].
     pub lateral_max_m: f64,
+    /// RMS lateral deviation of the controller's position estimate from the followed path [m]:
+    /// what the controller sees and steers out, without the estimate's own error.
+    pub estimate_lateral_rms_m: f64,
+    /// Largest lateral deviation of the position estimate [m].
+    pub estimate_lateral_max_m: f64,
 }
 
 /// CAN figures.
@@ -352,6 +362,67 @@ pub struct TrackingReport {
 pub struct CanReport {
     /// Frames sent.
     pub frames: u64,
+}
+
+/// RMS and largest magnitude of `e` (0 when empty).
+fn rms_and_max(e: &[f64]) -> (f64, f64) {
+    if e.is_empty() {
+        return (0.0, 0.0);
+    }
+    let rms = (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+    (rms, e.iter().fold(0.0f64, |m, x| m.max(x.abs())))
+}
+
+/// Lateral deviation of the true rear-axle position from the path the controller followed, at
+/// every controller tick with a path: signed distance to the nearest path point's tangent (as
+/// the controller's `TrackedPath::lateral_error`), with the nearest point searched in a window
+/// around the previous one (so a path that comes back near itself is not cut short) and, when a
+/// path is installed, over the whole path.
+fn true_lateral_errors(rec: &RunRecord) -> Vec<f64> {
+    /// Points searched behind and ahead of the previous nearest point.
+    const BACK: usize = 20;
+    const AHEAD: usize = 80;
+    let mut out = Vec::with_capacity(rec.states.len());
+    let mut path: Option<&PathMsg> = None;
+    let mut nearest = 0usize;
+    for s in rec.states.iter().filter(|s| s.path_request_id != 0) {
+        let i = rec.truths.partition_point(|t| t.tick < s.tick);
+        let Some(t) = rec.truths.get(i).filter(|t| t.tick == s.tick) else {
+            continue;
+        };
+        let (x, y) = (t.truck.x, t.truck.y);
+        let fresh = path.is_none_or(|p| p.request_id != s.path_request_id);
+        if fresh {
+            path = rec
+                .path_msgs
+                .iter()
+                .find(|m| m.request_id == s.path_request_id)
+                .map(|m| &**m);
+        }
+        let Some(p) = path.filter(|p| p.count > 0) else {
+            continue;
+        };
+        let pts = p.points();
+        let (lo, hi) = if fresh {
+            (0, pts.len() - 1)
+        } else {
+            (
+                nearest.saturating_sub(BACK),
+                (nearest + AHEAD).min(pts.len() - 1),
+            )
+        };
+        nearest = (lo..=hi)
+            .min_by(|&a, &b| {
+                let da = (pts[a].x - x).hypot(pts[a].y - y);
+                let db = (pts[b].x - x).hypot(pts[b].y - y);
+                da.total_cmp(&db)
+            })
+            .unwrap_or(lo);
+        let q = &pts[nearest];
+        let (sn, cs) = q.heading.sin_cos();
+        out.push(-sn * (x - q.x) + cs * (y - q.y));
+    }
+    out
 }
 
 /// Builds the report from a finished (or aborted) run.
@@ -388,16 +459,8 @@ pub fn build_report(
         final_map,
         &p.sensors.radar,
     ));
-    let lat_rms = if rec.lateral_errors.is_empty() {
-        0.0
-    } else {
-        (rec.lateral_errors.iter().map(|e| e * e).sum::<f64>() / rec.lateral_errors.len() as f64)
-            .sqrt()
-    };
-    let lat_max = rec
-        .lateral_errors
-        .iter()
-        .fold(0.0f64, |m, e| m.max(e.abs()));
+    let (lat_rms, lat_max) = rms_and_max(&rec.lateral_errors);
+    let (true_lat_rms, true_lat_max) = rms_and_max(&true_lateral_errors(rec));
     let st = rec.states.last();
     Report {
         scenario: s.name.clone(),
@@ -494,8 +557,10 @@ pub fn build_report(
             },
         },
         tracking: TrackingReport {
-            lateral_rms_m: lat_rms,
-            lateral_max_m: lat_max,
+            lateral_rms_m: true_lat_rms,
+            lateral_max_m: true_lat_max,
+            estimate_lateral_rms_m: lat_rms,
+            estimate_lateral_max_m: lat_max,
         },
         can: CanReport {
             frames: rec.can_frames,
@@ -556,8 +621,12 @@ pub fn summary(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "  path tracking lateral RMS {:.2} m, max {:.2} m | CAN frames {}",
-        r.tracking.lateral_rms_m, r.tracking.lateral_max_m, r.can.frames
+        "  path tracking lateral RMS {:.3} m, max {:.2} m (of the estimate: {:.3} m, {:.2} m) | CAN frames {}",
+        r.tracking.lateral_rms_m,
+        r.tracking.lateral_max_m,
+        r.tracking.estimate_lateral_rms_m,
+        r.tracking.estimate_lateral_max_m,
+        r.can.frames
     );
     if r.controller_kind == "mpc" {
         let m = r.controller.method_ticks;
@@ -701,4 +770,65 @@ pub fn trajectory_svg(loaded: &Loaded, rec: &RunRecord) -> String {
     );
     s.push_str("</svg>\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::PathPoint;
+
+    /// A straight path along +x (request `id`), 1 m spacing.
+    fn straight(id: u64) -> PathMsg {
+        let mut p = PathMsg {
+            request_id: id,
+            status: PathStatus::NewPath,
+            ..PathMsg::default()
+        };
+        for i in 0..50 {
+            p.points[i] = PathPoint {
+                x: i as f64,
+                speed: 5.0,
+                ..PathPoint::default()
+            };
+        }
+        p.count = 50;
+        p
+    }
+
+    #[test]
+    fn true_lateral_error_uses_truth_and_the_followed_path() {
+        let mut rec = RunRecord::default();
+        rec.on_path(&straight(7));
+        for tick in 0..20u64 {
+            let mut t = Truth {
+                tick,
+                ..Truth::default()
+            };
+            t.truck.x = tick as f64;
+            t.truck.y = if tick < 10 { 0.2 } else { -0.1 };
+            rec.on_truth(&t);
+            let mut s = ControllerState {
+                tick,
+                // No path on the first two ticks; the estimate is 0.5 m off the truth.
+                path_request_id: if tick < 2 { 0 } else { 7 },
+                lateral_error_m: 0.5,
+                ..ControllerState::default()
+            };
+            s.estimate.pose.y = t.truck.y + 0.5;
+            rec.on_state(&s);
+        }
+        let e = true_lateral_errors(&rec);
+        assert_eq!(e.len(), 18);
+        assert!(e[..8].iter().all(|&x| (x - 0.2).abs() < 1e-12), "{e:?}");
+        assert!(e[8..].iter().all(|&x| (x + 0.1).abs() < 1e-12), "{e:?}");
+        let (rms, max) = rms_and_max(&e);
+        assert!((rms - ((8.0 * 0.04 + 10.0 * 0.01) / 18.0f64).sqrt()).abs() < 1e-12);
+        assert!((max - 0.2).abs() < 1e-12);
+        // The controller's own figure stays what it reported.
+        assert_eq!(rms_and_max(&rec.lateral_errors), (0.5, 0.5));
+        // A state whose path never arrived is skipped, not matched to another path.
+        rec.states[5].path_request_id = 99;
+        rec.states[6].path_request_id = 99;
+        assert_eq!(true_lateral_errors(&rec).len(), 16);
+    }
 }
