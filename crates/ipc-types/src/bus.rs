@@ -9,6 +9,7 @@
 use core::time::Duration;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use std::time::Instant;
 
@@ -194,7 +195,7 @@ impl Bus {
             .map_err(|e| err(&format!("subscriber {}", topic.name()), e))?;
         Ok(Inbox {
             subscriber,
-            _service: service,
+            service,
             topic,
         })
     }
@@ -213,6 +214,15 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
         let sample = self.publisher.loan_uninit().map_err(|_| SendFailed)?;
         let sample = sample.write_payload(*msg);
         sample.send().map(|_| ()).map_err(|_| SendFailed)
+    }
+
+    /// Connects to every subscriber there is now. iceoryx2 otherwise does it (and allocates
+    /// for it) on the first send after a subscriber appears, which for a publisher that sends
+    /// rarely falls long after init.
+    pub fn connect(&self) -> Result<(), BusError> {
+        self.publisher
+            .update_connections()
+            .map_err(|e| err(&format!("connect {}", self.topic.name()), e))
     }
 
     /// Subscribers connected now.
@@ -245,7 +255,7 @@ pub struct SendFailed;
 /// A subscriber and its service.
 pub struct Inbox<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> {
     subscriber: Sub<T>,
-    _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     topic: Topic,
 }
 
@@ -290,6 +300,33 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
                 std::thread::sleep(Duration::from_micros(50));
             }
         }
+    }
+
+    /// Publishers on the topic now.
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// Waits until at least `n` publishers exist on the topic, or `timeout` passes, then polls
+    /// once so that the subscriber connects to them now: iceoryx2 sets up a connection (and
+    /// allocates for it) on the first receive after a publisher appears, and a process that
+    /// counts its allocations after init wants that inside init.
+    pub fn wait_for_publishers(&self, n: usize, timeout: Duration) -> Result<(), BusError> {
+        let t0 = Instant::now();
+        while self.publishers() < n {
+            if t0.elapsed() > timeout {
+                return Err(BusError(format!(
+                    "no publisher on {} after {:?} (have {}, need {n})",
+                    self.topic.name(),
+                    timeout,
+                    self.publishers()
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // A sample that is already there stays queued; only the connection is made here.
+        let _ = self.subscriber.has_samples();
+        Ok(())
     }
 
     /// The topic.

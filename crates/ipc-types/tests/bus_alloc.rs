@@ -48,6 +48,10 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static A: Counting = Counting;
 
+/// The two tests run one after the other: a node of one test going away (e.g. on a failure)
+/// would otherwise show up in the other's counts.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Allocations of this thread while `f` runs.
 fn counted(f: impl FnOnce()) -> u64 {
     let before = ALLOCS.load(Ordering::SeqCst);
@@ -59,6 +63,7 @@ fn counted(f: impl FnOnce()) -> u64 {
 
 #[test]
 fn one_allocation_per_sent_sample_none_per_received() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     const N: u64 = 2000;
     let run = format!("busalloc{}", std::process::id());
     let bus = Bus::new(&run, "alloc-test").expect("iceoryx2 node");
@@ -113,5 +118,67 @@ fn one_allocation_per_sent_sample_none_per_received() {
     assert_eq!(
         receives, 0,
         "receiving copies out of shared memory without allocating"
+    );
+}
+
+/// A port that meets a new peer allocates for the connection on its next send or receive;
+/// `Outbox::connect` and `Inbox::wait_for_publishers` move that into init, which is why the
+/// controller calls them before its first tick (its plan-request publisher first sends about
+/// 1 s into a run, and the planner creates its path publisher after the controller starts).
+/// A port connects to the peers that exist when it is created, so each case below creates the
+/// port before its peer.
+#[test]
+fn connecting_in_init_leaves_one_allocation_per_first_send_and_none_per_first_receive() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = format!("busconn{}", std::process::id());
+    let bus = Bus::new(&run, "alloc-test").expect("iceoryx2 node");
+    let wait = std::time::Duration::from_secs(5);
+    let mut a = Actuation::default();
+    let mut s = ControllerState::default();
+
+    // Publisher before subscriber: the publisher's first send connects, and allocates...
+    let lazy_out = bus
+        .publisher::<Actuation>(Topic::Actuation)
+        .expect("publisher");
+    let _lazy_in = bus
+        .subscriber::<Actuation>(Topic::Actuation)
+        .expect("subscriber");
+    let n = counted(|| lazy_out.send(&a).expect("send"));
+    assert!(n > 1, "the lazy connection allocates ({n})");
+    // ...unless it connected first: then the send costs its loan only.
+    let out = bus
+        .publisher::<ControllerState>(Topic::ControllerState)
+        .expect("publisher");
+    let st_in = bus
+        .subscriber::<ControllerState>(Topic::ControllerState)
+        .expect("subscriber");
+    out.connect().expect("connect");
+    assert_eq!(counted(|| out.send(&s).expect("send")), 1, "the loan only");
+    assert!(st_in.recv_into(&mut s).expect("recv"));
+
+    // Subscriber before publisher: its first receive connects, and allocates...
+    let run2 = format!("busconn2{}", std::process::id());
+    let bus2 = Bus::new(&run2, "alloc-test").expect("iceoryx2 node");
+    let lazy_in = bus2
+        .subscriber::<Actuation>(Topic::Actuation)
+        .expect("subscriber");
+    let _lazy_out = bus2
+        .publisher::<Actuation>(Topic::Actuation)
+        .expect("publisher");
+    let n = counted(|| assert!(!lazy_in.recv_into(&mut a).expect("recv")));
+    assert!(n > 0, "the lazy connection allocates ({n})");
+    // ...unless it waited for the publisher first: then receiving costs nothing.
+    let st_in = bus2
+        .subscriber::<ControllerState>(Topic::ControllerState)
+        .expect("subscriber");
+    let out = bus2
+        .publisher::<ControllerState>(Topic::ControllerState)
+        .expect("publisher");
+    st_in.wait_for_publishers(1, wait).expect("publisher");
+    out.send(&s).expect("send");
+    assert_eq!(
+        counted(|| assert!(st_in.recv_into(&mut s).expect("recv"))),
+        0,
+        "connected in init"
     );
 }

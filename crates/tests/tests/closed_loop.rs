@@ -30,10 +30,10 @@ fn straight_scenario_reaches_the_goal_through_three_processes() {
     assert!(r["goal_error"]["speed_mps"].as_f64().unwrap() < tol.speed_mps);
     assert_eq!(r["collisions"], 0);
     assert!(r["controller"]["ticks"].as_u64().unwrap() > 100);
-    // Every allocation after init is one of iceoryx2's per-loan Arcs, or its one-off opening of
-    // the planner's data segment (see README, "Allocations").
+    // Every allocation after init is one of iceoryx2's per-loan Rcs (see README,
+    // "Allocations"); the controller connects all its ports during init.
     let other = r["controller"]["allocations_other"].as_u64().unwrap();
-    assert!(other <= 64, "allocations outside iceoryx2 loans: {other}");
+    assert_eq!(other, 0, "allocations outside iceoryx2 loans");
     assert!(out.join("trajectory.svg").exists());
     for t in [
         "sensors",

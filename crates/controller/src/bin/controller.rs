@@ -72,6 +72,26 @@ fn run(args: &Args) -> Result<(), String> {
     requests
         .wait_for_subscribers(1 + rec, wait)
         .map_err(|e| format!("{e} (is the planner running?)"))?;
+    // Connect to the planner's and the plant's publishers now, inside init (iceoryx2 connects,
+    // and allocates, on the first receive after a publisher appears; the planner creates its
+    // path publisher after its request subscriber, so that could fall on any early tick).
+    paths
+        .wait_for_publishers(1, wait)
+        .map_err(|e| format!("{e} (is the planner running?)"))?;
+    sensors
+        .wait_for_publishers(1, wait)
+        .map_err(|e| format!("{e} (is plant-sim running?)"))?;
+    // Likewise for the publishers (the first plan request is sent about 1 s into the run).
+    for (n, what) in [
+        (states.wait_for_subscribers(rec, wait), "controller state"),
+        (timing.wait_for_subscribers(rec, wait), "controller timing"),
+    ] {
+        n.map_err(|e| format!("{e} (is the {what} recorder running?)"))?;
+    }
+    actuation.connect().map_err(|e| e.to_string())?;
+    requests.connect().map_err(|e| e.to_string())?;
+    states.connect().map_err(|e| e.to_string())?;
+    timing.connect().map_err(|e| e.to_string())?;
 
     let mut core = ControllerCore::new(&loaded, !realtime).map_err(|e| e.to_string())?;
     let period_ns = loaded.params.controller.period_ns();
