@@ -51,8 +51,9 @@
 //!   within the forbidden radius plus `conflict_buffer_m` of the reference or of the current plan
 //!   inside the horizon; the method then stays engaged until `release_hold_s` after the last
 //!   predicted conflict. With `moving_obstacle_method = "auto"` every applicable method is tried
-//!   (one extra QP per tick, so a tick never solves more than two QPs; Method 4 holds the
-//!   obstacle meanwhile) when a track becomes a conflict, and the feasible one with the lowest
+//!   (one extra QP per tick, so a tick never solves more than two QPs, and the extra one gets at
+//!   most half the tick's iteration budget; Method 4 holds the obstacle meanwhile) when a track
+//!   becomes a conflict, and the feasible one with the lowest
 //!   objective wins; a method whose plane later needs slack is re-selected the same way.
 //!   Method 3 is applicable only when the predicted time gap shows the truck through the
 //!   conflict zone `pass_ahead_gap_s` before the obstacle (obstacle extrapolated over twice the
@@ -68,7 +69,10 @@
 //!
 //! # Solver
 //! See [`qp`]: a dense Goldfarb–Idnani dual active-set method, allocation-free, bounded by
-//! `max_iterations` active-set changes and warm-started with the previous active set.
+//! `max_iterations` active-set changes per tick (all solves of the tick together: that bounds
+//! the tick's worst case; a final solve that runs out is a solver failure, see above) and
+//! warm-started with the previous tick's active set (the method selection's solve too; its own
+//! active set does not replace that hint).
 //!
 //! # Memory allocation
 //! [`LowLevelMpc::new`] allocates every buffer (sized from the horizon, the block count and the
@@ -87,7 +91,7 @@ use crate::mpc::model::{iu, ix, Input, MatA, MatB, State, TruckModel, NX};
 use crate::mpc::obstacles::{
     predict, static_hyperplane, tangent_plane, without_push_along, yield_plane, HalfPlane,
 };
-use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpResult, QpStatus};
+use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use crate::mpc::reference::{PathCache, RefPoint};
 use config::controller::MovingObstacleMethod;
 use config::mpc::{MpcParams, MAX_MPC_HORIZON};
@@ -670,9 +674,12 @@ impl LowLevelMpc {
         let t0 = std::time::Instant::now();
         self.build_qp(&x0);
         let t1 = std::time::Instant::now();
-        let res = self
-            .solver
-            .solve(&self.qp, self.p.max_iterations as u32, true);
+        // One iteration budget for all solves of the tick bounds its worst case; what the
+        // method selection used is not available to the final solve.
+        let remaining = (self.p.max_iterations as u32)
+            .saturating_sub(out.iterations)
+            .max(1);
+        let res = self.solver.solve(&self.qp, remaining, true);
         out.build_ns = (t1 - t0).as_nanos() as u64;
         out.solve_ns = t1.elapsed().as_nanos() as u64;
         out.iterations += res.iterations;
@@ -1248,7 +1255,13 @@ impl LowLevelMpc {
         let cand = self.slots[si].cands[idx];
         let keep = self.slots[si].method;
         self.slots[si].method = Some(cand);
-        let res = self.build_and_solve(x0, false);
+        // At most half the tick's iteration budget (the final solve keeps the rest); warm
+        // started from the last tick's active set, which the final solve gets back afterwards.
+        let cap = (self.p.max_iterations as u32 / 2).max(1);
+        self.solver.save_hint();
+        self.build_qp(x0);
+        let res = self.solver.solve(&self.qp, cap, true);
+        self.solver.restore_hint();
         out.iterations += res.iterations;
         out.solves += 1;
         let mut score = if res.status == QpStatus::Optimal {
@@ -1305,13 +1318,6 @@ impl LowLevelMpc {
             }
         }
         any
-    }
-
-    /// Builds the condensed QP for the current slots and solves it.
-    fn build_and_solve(&mut self, x0: &State, warm: bool) -> QpResult {
-        self.build_qp(x0);
-        self.solver
-            .solve(&self.qp, self.p.max_iterations as u32, warm)
     }
 
     fn select_moving(&mut self) {
@@ -1883,5 +1889,134 @@ impl LowLevelMpc {
         };
         self.qp
             .set_key(r, row_key(RowKind::Obstacle, obstacle, minor));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::{MotionModel, PathPoint, MAX_PATH_POINTS};
+
+    fn mpc(method: &str) -> LowLevelMpc {
+        let text = format!(
+            "name = \"t\"\nseed = 1\nduration_s = 60.0\n[map]\nx_min = -50.0\nx_max = 250.0\n\
+             y_min = -100.0\ny_max = 100.0\n[start]\nx = 0.0\ny = 0.0\nheading = 0.0\n\
+             [goal]\nx = 150.0\ny = 0.0\nheading = 0.0\n[controller]\nkind = \"mpc\"\n\
+             moving_obstacle_method = {method}\n"
+        );
+        let loaded = config::load_scenario_str(&text, "t.toml").expect("scenario");
+        LowLevelMpc::new(&loaded.params).expect("mpc")
+    }
+
+    /// A straight path along `y` at 6 m/s, points every 0.5 m.
+    fn lane(y: f64) -> PathMsg {
+        let mut p = PathMsg {
+            request_id: 1,
+            status: PathStatus::NewPath,
+            ..Default::default()
+        };
+        let n = 400.min(MAX_PATH_POINTS);
+        for i in 0..n {
+            p.points[i] = PathPoint {
+                t: i as f64 * 0.5 / 6.0,
+                x: i as f64 * 0.5,
+                y,
+                heading: 0.0,
+                speed: 6.0,
+                curvature: 0.0,
+            };
+        }
+        p.count = n as u32;
+        p
+    }
+
+    fn track(x: f64, y: f64, heading: f64, speed: f64) -> TrackList {
+        let mut t = TrackList::default();
+        t.tracks[0] = Track {
+            x,
+            y,
+            heading,
+            speed,
+            radius: 1.0,
+            id: 7,
+            model: MotionModel::ConstantVelocity,
+            ..Default::default()
+        };
+        t.count = 1;
+        t
+    }
+
+    fn input<'a>(
+        x: f64,
+        y: f64,
+        v: f64,
+        path: &'a PathMsg,
+        map: &'a MapSnapshot,
+        tracks: &'a TrackList,
+        tick: u64,
+    ) -> MpcInput<'a> {
+        let mut estimate = EgoEstimate::default();
+        estimate.pose.x = x;
+        estimate.pose.y = y;
+        estimate.pose.speed = v;
+        MpcInput {
+            estimate,
+            path,
+            map,
+            tracks,
+            tick,
+            time_s: tick as f64 * 0.02,
+        }
+    }
+
+    #[test]
+    fn yield_to_an_oncoming_track_in_the_lane_leaves_the_lane() {
+        // The path runs along y = 2.6, an oncoming track along y = 4.5 (the truck's circles
+        // have to keep y ≤ 4.5 − 1.0 − 1.53 − 1.0 = 0.97). Under Method 2 the yield plane,
+        // moved out to the truck (cut ≈ 1.6 m + 0.3 m pad) and back in at 1 m/s, leaves at most
+        // ≈ 0.4 m of the cut after 1.5 s: the plan is out of the lane by then. (The (4.9)–(4.14)
+        // fallback alone, which the truck got before, still had it at y ≈ 2.0 there, and next
+        // to a parked car that was too late.)
+        let mut m = mpc("2");
+        let path = lane(2.6);
+        let map = MapSnapshot::default();
+        let tracks = track(80.0, 4.5, std::f64::consts::PI, 4.0);
+        let mut out = MpcOutput::default();
+        let st = m.step(&input(50.0, 2.6, 5.8, &path, &map, &tracks, 0), &mut out);
+        assert_eq!(st, MpcStatus::Solved, "{:?}", out.stop_reason);
+        assert_eq!(out.methods[0].method, Some(Method::Yield));
+        let p = out.predicted[15];
+        assert!(p.y < 1.6, "plan at 1.5 s: y = {:.2}", p.y);
+    }
+
+    #[test]
+    fn all_solves_of_a_tick_share_the_iteration_budget() {
+        // With `auto` a new conflict costs an extra candidate solve; with a tight budget the
+        // two solves together never use more than it.
+        let mut m = mpc("\"auto\"");
+        let budget = 12;
+        m.set_max_iterations(budget);
+        let path = lane(0.0);
+        let map = MapSnapshot::default();
+        let mut out = MpcOutput::default();
+        let mut two = 0;
+        for tick in 0..40u64 {
+            let t = tick as f64 * 0.02;
+            // Crossing from the left 20 m ahead, into the truck's way.
+            let tracks = track(20.0, 8.0 - 2.0 * t, -std::f64::consts::FRAC_PI_2, 2.0);
+            m.step(
+                &input(6.0 * t, 0.0, 6.0, &path, &map, &tracks, tick),
+                &mut out,
+            );
+            assert!(
+                out.iterations <= budget as u32,
+                "tick {tick}: {}",
+                out.iterations
+            );
+            if out.solves == 2 {
+                two += 1;
+            }
+        }
+        assert!(two > 0, "no tick evaluated a candidate method");
     }
 }

@@ -253,6 +253,9 @@ pub struct ActiveSetSolver {
     /// Keys ([`DenseQp::key`]) of the rows active at the last solve.
     hint: Vec<u32>,
     hint_len: usize,
+    /// A copy of the hint ([`Self::save_hint`]).
+    saved_hint: Vec<u32>,
+    saved_hint_len: usize,
     q: usize,
     r_norm: f64,
     /// Feasibility tolerance on `aᵢ·z − bᵢ`, relative to `1 + |bᵢ|`.
@@ -263,7 +266,7 @@ impl ActiveSetSolver {
     /// Work space for at most `cap_n` variables and `cap_m` rows.
     ///
     /// # Memory allocation
-    /// About `3 cap_n² + 8 cap_n + 4 cap_m` words.
+    /// About `3 cap_n² + 9 cap_n + 4 cap_m` words.
     pub fn new(cap_n: usize, cap_m: usize) -> Self {
         Self {
             cap_n,
@@ -285,6 +288,8 @@ impl ActiveSetSolver {
             excluded: vec![false; cap_m],
             hint: vec![0; cap_n],
             hint_len: 0,
+            saved_hint: vec![0; cap_n],
+            saved_hint_len: 0,
             q: 0,
             r_norm: 1.0,
             feas_tol: 1e-9,
@@ -309,6 +314,21 @@ impl ActiveSetSolver {
     /// Forgets the warm-start hint.
     pub fn clear_hint(&mut self) {
         self.hint_len = 0;
+    }
+
+    /// Keeps a copy of the warm-start hint, e.g. before solving a variant of the problem whose
+    /// active set should not become the hint of the next solve ([`Self::restore_hint`]).
+    pub fn save_hint(&mut self) {
+        let n = self.hint_len.min(self.hint.len());
+        self.saved_hint[..n].copy_from_slice(&self.hint[..n]);
+        self.saved_hint_len = n;
+    }
+
+    /// Makes the copy of [`Self::save_hint`] the warm-start hint again.
+    pub fn restore_hint(&mut self) {
+        let n = self.saved_hint_len;
+        self.hint[..n].copy_from_slice(&self.saved_hint[..n]);
+        self.hint_len = n;
     }
 
     /// Solves `qp`. When `warm` is set, the rows active at the previous solve are tried first
@@ -879,6 +899,39 @@ mod tests {
         let mut rows = s.active_rows().to_vec();
         rows.sort_unstable();
         assert_eq!(rows, [1, 2]);
+    }
+
+    #[test]
+    fn saved_hint_survives_a_solve_of_another_problem() {
+        // Problem A: min ‖z − (2, 2)‖² s.t. z0 ≤ 1, z1 ≤ 1 (both active). Problem B: the same
+        // with the bounds at 10 (none active). Solve A, save, solve B (its empty active set
+        // becomes the hint), restore: the hint names A's two rows again, and the warm solve of
+        // A agrees with a cold one.
+        let build = |bound: f64| {
+            let mut qp = DenseQp::new(2, 2);
+            qp.reset(2);
+            for i in 0..2 {
+                qp.h_add(i, i, 2.0);
+                qp.g[i] = -4.0;
+                let r = qp.push_row(i, i + 1, bound).unwrap();
+                qp.row_mut(r)[i] = 1.0;
+            }
+            qp
+        };
+        let (a, b) = (build(1.0), build(10.0));
+        let mut s = ActiveSetSolver::new(2, 2);
+        assert_eq!(s.solve(&a, 50, false).active, 2);
+        s.save_hint();
+        assert_eq!(s.solve(&b, 50, true).active, 0);
+        assert_eq!(s.hint_len, 0);
+        s.restore_hint();
+        assert_eq!(s.hint_len, 2);
+        let warm = s.solve(&a, 50, true);
+        assert_eq!((warm.status, warm.active), (QpStatus::Optimal, 2));
+        let x = s.solution();
+        assert!((x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12);
+        let cold = ActiveSetSolver::new(2, 2).solve(&a, 50, false);
+        assert!((warm.objective - cold.objective).abs() < 1e-12);
     }
 
     #[test]
