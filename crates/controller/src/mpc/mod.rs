@@ -38,23 +38,16 @@
 //!   the obstacle's motion tangent on the truck's side; Method 4 the single hyperplane of
 //!   (4.9)–(4.14) from the truck's predicted position to the obstacle's. Where a Method 1–3 plane
 //!   would cut the truck where it stands, or once the truck's front has passed P1, that step
-//!   falls back to the Method 4 construction. One exception: Method 2 against an oncoming track
-//!   whose yield line the truck is already across (the planner, which does not see moving
-//!   obstacles, led the path into that track's lane, e.g. around a parked car) keeps the yield
-//!   plane, moved out to the truck's position and back in at a lateral speed that grows with the
-//!   truck's speed, next to the Method 4 construction: the truck leaves the lane instead of
-//!   stopping in it; and an oncoming track's yield line ends at the steps where the track has
-//!   passed the truck, so the plan sees the room to pull out behind it. Every obstacle has its
-//!   own slack (linear + quadratic penalty), so the QP is always feasible. Static rows keep
-//!   `static_margin_m` plus 0.1 m for the estimate's position error.
+//!   falls back to the Method 4 construction. Every obstacle has its own slack (linear +
+//!   quadratic penalty), so the QP is always feasible.
 //! - **Re-planning logic** (4.3.6): a track needs a method when its predicted positions come
 //!   within the forbidden radius plus `conflict_buffer_m` of the reference or of the current plan
 //!   inside the horizon; the method then stays engaged until `release_hold_s` after the last
 //!   predicted conflict. With `moving_obstacle_method = "auto"` every applicable method is tried
 //!   (one extra QP per tick, so a tick never solves more than two QPs, and the extra one gets at
 //!   most half the tick's iteration budget; Method 4 holds the obstacle meanwhile) when a track
-//!   becomes a conflict, and the feasible one with the lowest
-//!   objective wins; a method whose plane later needs slack is re-selected the same way.
+//!   becomes a conflict, and the feasible one with the lowest objective wins; a method whose
+//!   plane later needs slack is re-selected the same way.
 //!   Method 3 is applicable only when the predicted time gap shows the truck through the
 //!   conflict zone `pass_ahead_gap_s` before the obstacle (obstacle extrapolated over twice the
 //!   horizon), otherwise the cheaper of 1 and 2 is used. A standing track (< 0.3 m/s) is
@@ -89,7 +82,7 @@ pub mod reference;
 
 use crate::mpc::model::{iu, ix, Input, MatA, MatB, State, TruckModel, NX};
 use crate::mpc::obstacles::{
-    predict, static_hyperplane, tangent_plane, without_push_along, yield_plane, HalfPlane,
+    predict, static_hyperplane, tangent_plane, without_push_along, yield_plane,
 };
 use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use crate::mpc::reference::{PathCache, RefPoint};
@@ -116,27 +109,6 @@ pub const STATE_ROWS_PER_STEP: usize = 8;
 pub const STANDING_SPEED_MPS: f64 = 0.3;
 /// Obstacle slack (m) above which a candidate method counts as infeasible in the selection.
 const METHOD_SLACK_TOL: f64 = 0.05;
-/// A track counts as oncoming for Method 2 when its heading is more than 120° from the truck's.
-const ONCOMING_COS: f64 = 0.5;
-/// Method 2 against an oncoming track whose yield line the truck is across (the planner, which
-/// does not see moving obstacles, led the path along that track's lane): the yield plane is
-/// moved out to the truck's position plus this pad (the steering lag before the truck moves
-/// sideways) [m]...
-const YIELD_RETURN_PAD_M: f64 = 0.3;
-/// ...and back in at this lateral speed per m/s of the truck's speed (about the lateral speed
-/// of a truck 11° off the plane's direction) [1/1]...
-const YIELD_RETURN_GAIN: f64 = 0.2;
-/// ...bounded below (a slow truck still has to leave the lane; a return speed that falls with
-/// the speed let the ramp end beyond the horizon, and the truck stayed in the lane) [m/s]...
-const YIELD_RETURN_MIN_MPS: f64 = 0.3;
-/// ...and above [m/s].
-const YIELD_RETURN_MPS: f64 = 1.0;
-/// Added to `static_margin_m` in the static obstacles' rows: the plan rides that boundary when
-/// it swings around an obstacle, and the estimate's position error (busy_road: 0.07 m there)
-/// then takes the true clearance below the margin [m].
-const STATIC_ESTIMATE_ALLOWANCE_M: f64 = 0.1;
-/// Row-key minor index offset of the (4.9)–(4.14) rows that accompany a ramped yield plane.
-const RAMP_MINOR: usize = 0x800;
 
 /// A moving-obstacle method of 4.3.3 / `DESIGN.md`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -960,7 +932,7 @@ impl LowLevelMpc {
         self.n_static = 0;
         let cap = self.p.max_static_obstacles.min(MAX_QP_STATIC);
         let mut dist = [f64::INFINITY; MAX_QP_STATIC];
-        let inflate = self.circle_r + self.p.static_margin_m + STATIC_ESTIMATE_ALLOWANCE_M;
+        let inflate = self.circle_r + self.p.static_margin_m;
         for o in map.obstacles().iter() {
             if !(finite(o.x) && finite(o.y) && finite(o.radius)) || o.radius < 0.0 {
                 continue;
@@ -1629,7 +1601,7 @@ impl LowLevelMpc {
         let n_static = self.n_static;
         for (o, &(ox, oy, r)) in static_sel.iter().enumerate().take(n_static) {
             for k in 1..=n {
-                self.push_obstacle_hyperplane(k, k, 1 + o, (ox, oy, r), None);
+                self.push_obstacle_hyperplane(k, 1 + o, ox, oy, r, None);
             }
         }
         // Moving obstacles by their methods.
@@ -1646,18 +1618,6 @@ impl LowLevelMpc {
                 |p1: (f64, f64)| (p1.0 - x0[ix::X]) * cs + (p1.1 - x0[ix::Y]) * sn <= front;
             let behind_passed = passed(slot.p1_behind);
             let ahead_passed = passed(slot.p1_ahead);
-            // Method 2 against an oncoming track whose yield line the truck is already across
-            // (the path leads along the obstacle's lane, e.g. around a parked car): the truck has
-            // to leave that lane, not stop in it. See `YIELD_RETURN_MPS`.
-            let (ohs, ohc) = slot.track.heading.sin_cos();
-            let oncoming =
-                slot.method == Some(Method::Yield) && ohc * cs + ohs * sn < -ONCOMING_COS;
-            let ahead_now = (slot.track.x - x0[ix::X]) * cs + (slot.track.y - x0[ix::Y]) * sn > 0.0;
-            let w_return =
-                (YIELD_RETURN_GAIN * x0[ix::V].abs()).clamp(YIELD_RETURN_MIN_MPS, YIELD_RETURN_MPS);
-            // Steps whose yield plane is ramped (their (4.9)–(4.14) rows follow the loop, so the
-            // row keys keep increasing).
-            let mut ramped = [false; MAX_MPC_HORIZON + 1];
             for k in 1..=n {
                 let (ox, oy, oh) = slot.pred[k];
                 let plane = match slot.method {
@@ -1669,67 +1629,30 @@ impl LowLevelMpc {
                         tangent_plane(slot.p1_ahead, (ox, oy), slot.radius, oh, true)
                     }
                     Some(Method::PassBehind) | Some(Method::PassAhead) => None,
-                    // An oncoming track that has passed the truck at this step needs no yield
-                    // line any more: the truck may pull out behind it (e.g. around a parked
-                    // car), and the MPC sees that room only if the line ends there.
-                    Some(Method::Yield) if oncoming && self.passed_at(k, ox, oy, slot.radius) => {
-                        None
-                    }
                     Some(Method::Yield) => yield_plane((ox, oy), slot.radius, oh, slot.side),
                 };
-                // How far the truck where it stands now is past the plane (≤ 0: allowed side).
-                let cut = plane.map_or(f64::NEG_INFINITY, |pl| {
-                    (0..self.n_circles)
-                        .map(|c| {
-                            let p = self.circle_at_lin(0, c);
-                            pl.violation(p.0, p.1)
-                        })
-                        .fold(f64::NEG_INFINITY, f64::max)
+                // A plane that already cuts the truck where it stands now (the obstacle has
+                // passed, or P1 sits at its edge) says nothing useful about the avoidance: this
+                // step falls back to the single hyperplane of (4.9)–(4.14).
+                let plane = plane.filter(|pl| {
+                    (0..self.n_circles).all(|c| {
+                        let p = self.circle_at_lin(0, c);
+                        pl.violation(p.0, p.1) <= 0.0
+                    })
                 });
                 match plane {
-                    Some(pl) if cut <= 0.0 => self.push_plane_row(k, k, slack, pl, None),
-                    Some(pl) if oncoming && ahead_now => {
-                        // The yield plane moved out to where the truck stands (plus a pad for
-                        // the steering lag) and back in at `w_return`; the (4.9)–(4.14) row
-                        // below keeps the separation from the obstacle meanwhile.
-                        let allow =
-                            (cut + YIELD_RETURN_PAD_M - w_return * k as f64 * self.h).max(0.0);
-                        let moved = HalfPlane {
-                            c: pl.c + allow,
-                            ..pl
-                        };
-                        self.push_plane_row(k, k, slack, moved, None);
-                        ramped[k] = true;
-                    }
-                    _ => {
-                        // A plane that already cuts the truck where it stands now (the obstacle
-                        // has passed, or P1 sits at its edge) says nothing useful about the
-                        // avoidance: this step falls back to the single hyperplane of
-                        // (4.9)–(4.14). Method 4 proper only: the fall-back steps of
-                        // Methods 1–3 keep the plain (4.9)–(4.14) plane.
+                    Some(pl) => self.push_plane_row(k, slack, pl.nx, pl.ny, pl.c, None),
+                    None => {
+                        // Method 4 proper only: the fall-back steps of Methods 1–3 keep the
+                        // plain (4.9)–(4.14) plane.
                         let moving = slot.track.speed.abs() >= STANDING_SPEED_MPS
                             && slot.method == Some(Method::TimeVarying);
                         let oh = moving.then_some(oh);
-                        self.push_obstacle_hyperplane(k, k, slack, (ox, oy, slot.radius), oh)
+                        self.push_obstacle_hyperplane(k, slack, ox, oy, slot.radius, oh)
                     }
                 }
             }
-            for k in 1..=n {
-                if ramped[k] {
-                    let (ox, oy, _) = slot.pred[k];
-                    let minor = RAMP_MINOR + k;
-                    self.push_obstacle_hyperplane(k, minor, slack, (ox, oy, slot.radius), None);
-                }
-            }
         }
-    }
-
-    /// True when the point `(ox, oy)` lies more than `r` behind the truck's rear circle at the
-    /// linearisation point of step `k` (along the truck's heading there).
-    fn passed_at(&self, k: usize, ox: f64, oy: f64, r: f64) -> bool {
-        let (s, c) = self.xbar_sc[k];
-        let rear = self.circle_at_lin(k, 0);
-        (ox - rear.0) * c + (oy - rear.1) * s < -r
     }
 
     /// `qbuf[ns..hi] = Σ coef · G_k[state]`.
@@ -1790,9 +1713,10 @@ impl LowLevelMpc {
     fn push_obstacle_hyperplane(
         &mut self,
         k: usize,
-        minor: usize,
         slack: usize,
-        (ox, oy, r): (f64, f64, f64),
+        ox: f64,
+        oy: f64,
+        r: f64,
         heading: Option<f64>,
     ) {
         let mut best = 0;
@@ -1819,29 +1743,27 @@ impl LowLevelMpc {
             None => {
                 // Centre on the obstacle's centre: push straight back along the heading.
                 let (s, c) = xb[ix::PSI].sin_cos();
-                HalfPlane {
+                obstacles::HalfPlane {
                     nx: c,
                     ny: s,
                     c: c * (ox - r * c) + s * (oy - r * s),
                 }
             }
         };
-        self.push_plane_row(k, minor, slack, plane, Some(best));
+        self.push_plane_row(k, slack, plane.nx, plane.ny, plane.c, Some(best));
     }
 
     /// `n·p_circle(x_k) ≤ c + s`, with the circle position linearised in ψ about `x̄_k`.
     /// `circle = None` picks the circle most on the wrong side at the linearisation point.
-    /// `minor` is the row key's minor index: the step, or `RAMP_MINOR` + the step for the
-    /// second row of a step.
     fn push_plane_row(
         &mut self,
         k: usize,
-        minor: usize,
         slack: usize,
-        plane: HalfPlane,
+        nx: f64,
+        ny: f64,
+        c: f64,
         circle: Option<usize>,
     ) {
-        let HalfPlane { nx, ny, c } = plane;
         let xb = self.xbar[k];
         let ci = match circle {
             Some(ci) => ci,
@@ -1887,8 +1809,7 @@ impl LowLevelMpc {
         } else {
             MAX_QP_STATIC + slack - 1 - self.n_static
         };
-        self.qp
-            .set_key(r, row_key(RowKind::Obstacle, obstacle, minor));
+        self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
     }
 }
 
@@ -1967,26 +1888,6 @@ mod tests {
             tick,
             time_s: tick as f64 * 0.02,
         }
-    }
-
-    #[test]
-    fn yield_to_an_oncoming_track_in_the_lane_leaves_the_lane() {
-        // The path runs along y = 2.6, an oncoming track along y = 4.5 (the truck's circles
-        // have to keep y ≤ 4.5 − 1.0 − 1.53 − 1.0 = 0.97). Under Method 2 the yield plane,
-        // moved out to the truck (cut ≈ 1.6 m + 0.3 m pad) and back in at 1 m/s, leaves at most
-        // ≈ 0.4 m of the cut after 1.5 s: the plan is out of the lane by then. (The (4.9)–(4.14)
-        // fallback alone, which the truck got before, still had it at y ≈ 2.0 there, and next
-        // to a parked car that was too late.)
-        let mut m = mpc("2");
-        let path = lane(2.6);
-        let map = MapSnapshot::default();
-        let tracks = track(80.0, 4.5, std::f64::consts::PI, 4.0);
-        let mut out = MpcOutput::default();
-        let st = m.step(&input(50.0, 2.6, 5.8, &path, &map, &tracks, 0), &mut out);
-        assert_eq!(st, MpcStatus::Solved, "{:?}", out.stop_reason);
-        assert_eq!(out.methods[0].method, Some(Method::Yield));
-        let p = out.predicted[15];
-        assert!(p.y < 1.6, "plan at 1.5 s: y = {:.2}", p.y);
     }
 
     #[test]
