@@ -111,6 +111,19 @@ const TR_DELTA: f64 = 0.2;
 const TR_H: f64 = 0.1; // relative to h̄: h multiplies every interval, keep its step small
 const TERM_W: [f64; 4] = [1.0, 1.0, 5.0, 1.0];
 
+/// The SCP stops when the objective of an accepted iterate that passes the caller's checks
+/// (re-simulated, safe, at the goal) differs from that of the previous such iterate by less than
+/// this, relative. Later iterations mostly move the nodes onto the re-simulated ones (the
+/// multiple-shooting defects), which the published path (re-simulated itself) does not need.
+/// Measured on the six scenarios against 60 iterations: every returned objective within 0.05 %
+/// of the converged one, after 3-5 subproblems instead of 6.
+pub const OBJECTIVE_TOLERANCE: f64 = 1e-3;
+
+/// Trust-region shrink factor after a rejected step (measured: 0.3 needed up to two more
+/// subproblems to recover on one_obstacle, u_turn and parking_lot than 0.4; 0.5-0.6 are not
+/// better).
+const REJECT_SHRINK: f64 = 0.4;
+
 /// The true objective `J` of 4.2.3 for a trajectory.
 pub fn objective(t: &Trajectory, s: &OcpSettings) -> f64 {
     let n = t.inputs.len();
@@ -265,6 +278,7 @@ pub fn solve(
     cur.nodes[0] = *start;
     let mut phi = merit(&cur, start, goal, obs, s);
     let mut ratio = 0.5f64;
+    let mut settled = false;
     let mut out = ScpOutcome {
         last: cur.clone(),
         best: None,
@@ -760,6 +774,12 @@ pub fn solve(
             // planned inputs produce.
             let sim = resimulate(start, &cur, l);
             if let Some(j) = feasible(&sim) {
+                // This iterate and the previous one that passed the checks have (almost) the
+                // same objective: the published path has settled.
+                settled = out.best_iteration > 0
+                    && out.best.as_ref().is_some_and(|(_, jp)| {
+                        (jp - j).abs() <= OBJECTIVE_TOLERANCE * (1.0 + j.abs())
+                    });
                 // Accepted steps lower the merit monotonically: the latest safe iterate is the
                 // best one (an earlier one may have a lower J only by using the tolerances).
                 out.best = Some((sim, j));
@@ -771,13 +791,14 @@ pub fn solve(
                 ratio *= 0.5;
             }
         } else {
-            ratio *= 0.3;
+            ratio *= REJECT_SHRINK;
         }
         // Converged: the step is below tolerance, or the convex model predicts (almost) no
-        // further decrease of the merit, with the constraints satisfied.
+        // further decrease of the merit, with the constraints satisfied; or the published
+        // (re-simulated, checked) path's objective has settled.
         let flat = predicted.abs() <= 1e-5 * (1.0 + phi.abs())
             || (rho > 0.1 && actual.abs() <= 1e-4 * (1.0 + phi.abs()));
-        if (step < s.step_tolerance || flat) && out.violation < 1e-3 {
+        if ((step < s.step_tolerance || flat) && out.violation < 1e-3) || settled {
             out.converged = true;
             break;
         }
