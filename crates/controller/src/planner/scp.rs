@@ -163,6 +163,89 @@ fn chord_dist(ax: f64, ay: f64, bx: f64, by: f64, o: &Circle) -> (f64, f64, f64)
     }
 }
 
+/// Distance [m] beyond an obstacle's (or a bound's) inflated limit within which its rows may
+/// become active under the trust region of `ratio`.
+fn obstacle_reach(ratio: f64, trust_m: f64) -> f64 {
+    2.0 * ratio * trust_m + 5.0 * ratio * TR_PSI + 1.0
+}
+
+/// The lateral-acceleration rows of a node (value `g`, gradients `gv`, `gd`) may bind under the
+/// trust region of `ratio`.
+fn lateral_may_bind(g: f64, gv: f64, gd: f64, ratio: f64, lateral_max: f64) -> bool {
+    g.abs() >= 0.3 * lateral_max
+        || gv.abs() * ratio * TR_V + gd.abs() * ratio * TR_DELTA >= 0.5 * lateral_max
+}
+
+/// The speed `v` may change sign under the trust region of `ratio` (|v| needs its epigraph).
+fn near_stop(v: f64, ratio: f64) -> bool {
+    v.abs() <= ratio * TR_V + 0.05
+}
+
+/// Trust-region widening for the rows entered when the solver is (re)built (see [`solve`]):
+/// the trust region at most doubles per iteration.
+const ENTER_WIDENING: f64 = 2.0;
+
+/// `true` when a row that is not yet in the subproblem (obstacle, bound, lateral acceleration,
+/// |v| epigraph) may become active under the trust region of `ratio` about `t`.
+#[allow(clippy::too_many_arguments)]
+fn new_rows_needed(
+    t: &Trajectory,
+    obs: &[Circle],
+    s: &OcpSettings,
+    ratio: f64,
+    obs_row: &[bool],
+    bound_row: &[bool],
+    lat_row: &[bool],
+    epigraph: &[bool],
+) -> bool {
+    let n = t.inputs.len();
+    let cv = &s.cover;
+    let reach = obstacle_reach(ratio, s.trust_m);
+    if (0..=n).any(|k| !epigraph[k] && near_stop(t.nodes[k][3], ratio)) {
+        return true;
+    }
+    for k in 0..n {
+        let (x0, x1) = (t.nodes[k], t.nodes[k + 1]);
+        for j in 0..cv.n {
+            let (ax, ay) = cv.centre(j, x0[0], x0[1], x0[2]);
+            let (bx, by) = cv.centre(j, x1[0], x1[1], x1[2]);
+            for (oi, o) in obs.iter().enumerate() {
+                let r = o.r + cv.radius + s.margin;
+                if !obs_row[(k * cv.n + j) * obs.len() + oi]
+                    && chord_dist(ax, ay, bx, by, o).0 - r <= reach
+                {
+                    return true;
+                }
+            }
+            let b = &s.bounds;
+            let rc = cv.radius + s.bound_margin;
+            for (side, (sign, lim, c)) in [
+                (-1.0, b.x_min + rc, bx),
+                (1.0, b.x_max - rc, bx),
+                (-1.0, b.y_min + rc, by),
+                (1.0, b.y_max - rc, by),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                if !bound_row[(k * cv.n + j) * 4 + side] && sign * (lim - c) <= reach {
+                    return true;
+                }
+            }
+        }
+        let td = t.inputs[k][1].tan() / s.wheelbase;
+        let db = t.inputs[k][1];
+        let sec2 = 1.0 / (db.cos() * db.cos() * s.wheelbase);
+        for (side, vm) in [x0[3], x1[3]].into_iter().enumerate() {
+            let (g, gv, gd) = (vm * vm * td, 2.0 * vm * td, vm * vm * sec2);
+            if !lat_row[2 * k + side] && lateral_may_bind(g, gv, gd, ratio, s.lateral_max) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
 /// Violation per segment `k`: the largest of obstacle, bound and lateral-acceleration violations.
 fn segment_violation(t: &Trajectory, k: usize, obs: &[Circle], s: &OcpSettings) -> f64 {
     let (x0, x1) = (t.nodes[k], t.nodes[k + 1]);
@@ -314,7 +397,10 @@ pub fn solve(
     // the iterate (obstacle, bound and lateral rows near the path, |v| epigraphs near stops)
     // are sticky: once a row is in, it stays in for the rest of the solve, so the pattern
     // settles after a few iterations. A sticky row is a valid linearisation wherever the
-    // iterate moved; far from its obstacle it is inactive.
+    // iterate moved; far from its obstacle it is inactive. When the solver is built, rows enter
+    // for twice the trust region ([`ENTER_WIDENING`]); between builds only a row that the current
+    // trust region can reach forces a new pattern (measured: rebuilds per plan on the six
+    // scenarios 1/2/3/1/2/2 -> 1/2/2/1/2/1, rows +0-6 %).
     let mut qp: Option<DefaultSolver<f64>> = None;
     let cvn = s.cover.n;
     let mut obs_row = vec![false; n * cvn * obs.len()];
@@ -355,6 +441,18 @@ pub fn solve(
         let t_build = Instant::now();
         let hb = cur.h;
         let rp = ratio * s.trust_m;
+        // Rows enter for a wider trust region whenever the solver is (re)built anyway, so that
+        // the next iterations (whose trust region may double) rarely need a new pattern; a new
+        // row that the current trust region can reach forces a rebuild.
+        let rebuild = qp.is_none()
+            || new_rows_needed(
+                &cur, obs, s, ratio, &obs_row, &bound_row, &lat_row, &epigraph,
+            );
+        let enter = if rebuild {
+            (ENTER_WIDENING * ratio).clamp(ratio, 4.0)
+        } else {
+            ratio
+        };
         // ---- objective ----
         let mut q = vec![0.0; nvar];
         let mut pt: Vec<(usize, usize, f64)> = Vec::with_capacity(8 * n);
@@ -362,7 +460,7 @@ pub fn solve(
         // |v| is linear inside the trust region where the speed cannot change sign; an epigraph
         // variable ν ≥ |v| is used only near stops and changes of direction.
         for k in 0..=n {
-            epigraph[k] |= cur.nodes[k][3].abs() <= ratio * TR_V + 0.05;
+            epigraph[k] |= near_stop(cur.nodes[k][3], enter);
         }
         let lin_abs: Vec<bool> = epigraph.iter().map(|&e| !e).collect();
         for k in 0..=n {
@@ -501,7 +599,7 @@ pub fn solve(
         let tr_last = le.b.len();
         // Obstacles: half-plane of the chord of each interval, on both of its nodes.
         let cv = &s.cover;
-        let reach = 2.0 * rp + 5.0 * ratio * TR_PSI + 1.0;
+        let reach = obstacle_reach(enter, s.trust_m);
         for k in 0..n {
             let (x0, x1) = (cur.nodes[k], cur.nodes[k + 1]);
             for j in 0..cv.n {
@@ -580,10 +678,7 @@ pub fn solve(
                 let gv = 2.0 * vm * td;
                 let gd = vm * vm * sec2;
                 let sticky = &mut lat_row[2 * k + side];
-                if !*sticky
-                    && g.abs() < 0.3 * s.lateral_max
-                    && (gv.abs() * ratio * TR_V + gd.abs() * ratio * TR_DELTA) < 0.5 * s.lateral_max
-                {
+                if !*sticky && !lateral_may_bind(g, gv, gd, enter, s.lateral_max) {
                     continue;
                 }
                 *sticky = true;
