@@ -142,7 +142,7 @@ fn plan(args: &Args) -> i32 {
     let r = &p.report;
     let ok = p.path.status == ipc_types::PathStatus::NewPath && r.min_clearance >= 0.0;
     println!(
-        "{}: {} — length {:.1} m, duration {:.1} s, objective {:.3}, solve {:.1} ms (search {:.1} ms, {} SCP iterations, converged {}, KKT residual {:.2e}, step {:.2e}), min clearance {:.2} m, {} points",
+        "{}: {} — length {:.1} m, duration {:.1} s, objective {:.3}, solve {:.1} ms (search {:.1} ms, {} SCP iterations, converged {}{}, KKT residual {:.2e}, step {:.2e}), min clearance {:.2} m, {} points",
         loaded.scenario.name,
         if ok { "path found" } else { "no collision-free path" },
         r.length,
@@ -152,6 +152,11 @@ fn plan(args: &Args) -> i32 {
         r.search_time.as_secs_f64() * 1e3,
         r.iterations,
         r.converged,
+        if r.objective_settled {
+            " (objective settled)"
+        } else {
+            ""
+        },
         r.kkt_residual,
         r.step_norm,
         r.min_clearance,
@@ -178,6 +183,7 @@ fn plan(args: &Args) -> i32 {
             min_clearance_m: f64,
             iterations: u32,
             converged: bool,
+            objective_settled: bool,
             kkt_residual: f64,
             step_norm: f64,
             points: Vec<Point>,
@@ -192,6 +198,7 @@ fn plan(args: &Args) -> i32 {
             min_clearance_m: r.min_clearance,
             iterations: r.iterations,
             converged: r.converged,
+            objective_settled: r.objective_settled,
             kkt_residual: r.kkt_residual,
             step_norm: r.step_norm,
             points: p

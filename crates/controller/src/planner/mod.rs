@@ -106,6 +106,9 @@ pub struct PlanReport {
     pub violation: f64,
     /// SCP converged.
     pub converged: bool,
+    /// Converged because the checked path's objective settled, not by the step or the
+    /// predicted decrease (the step may still be at the trust region's bound).
+    pub objective_settled: bool,
     /// The time budget cut the solve short.
     pub out_of_time: bool,
     /// Wall time of the whole plan.
@@ -516,6 +519,7 @@ impl HighLevelPlanner {
         rep.step_norm = res.step_norm;
         rep.violation = res.violation;
         rep.converged = res.converged;
+        rep.objective_settled = res.objective_settled;
         rep.out_of_time = res.out_of_time;
         rep.qp_time = res.qp_time;
         rep.build_time = res.build_time;

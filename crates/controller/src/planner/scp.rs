@@ -93,8 +93,11 @@ pub struct ScpOutcome {
     pub kkt_residual: f64,
     /// ℓ1 constraint violation (defects, goal, obstacles, bounds) of the last iterate.
     pub violation: f64,
-    /// Step below tolerance with negligible violation.
+    /// Step below tolerance with negligible violation, or the checked path's objective settled.
     pub converged: bool,
+    /// Converged only because the checked path's objective settled ([`OBJECTIVE_TOLERANCE`]);
+    /// the step may still be at the trust region's bound.
+    pub objective_settled: bool,
     /// The deadline stopped the iterations.
     pub out_of_time: bool,
     /// Wall time spent building and solving the QPs (Clarabel set-up and solve).
@@ -371,6 +374,7 @@ pub fn solve(
         kkt_residual: f64::INFINITY,
         violation: violation(&cur, start, goal, obs, s),
         converged: false,
+        objective_settled: false,
         out_of_time: false,
         qp_time: std::time::Duration::ZERO,
         build_time: std::time::Duration::ZERO,
@@ -893,8 +897,10 @@ pub fn solve(
         // (re-simulated, checked) path's objective has settled.
         let flat = predicted.abs() <= 1e-5 * (1.0 + phi.abs())
             || (rho > 0.1 && actual.abs() <= 1e-4 * (1.0 + phi.abs()));
-        if ((step < s.step_tolerance || flat) && out.violation < 1e-3) || settled {
+        let by_step = (step < s.step_tolerance || flat) && out.violation < 1e-3;
+        if by_step || settled {
             out.converged = true;
+            out.objective_settled = !by_step;
             break;
         }
         if ratio < 1e-4 {
