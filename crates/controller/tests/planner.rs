@@ -3,8 +3,9 @@
 //! The checks here are independent of the planner's own checks: collision is tested with
 //! `Footprint::circle_clearance` on the published points interpolated every 5 cm, dynamic
 //! consistency by integrating the point-mass model (4.4) with a fine Runge–Kutta scheme.
-//! Heavy cases are `#[ignore]` (run with `cargo test -p controller --release --test planner --
-//! --ignored`); `one_obstacle_debug_path_is_safe_and_consistent` runs in the default debug run.
+//! The heavy cases run in release builds only (the README's `cargo test --release`, where all
+//! four take well under a second); a debug `cargo test` skips them, and
+//! `one_obstacle_debug_path_is_safe_and_consistent` covers the planner there.
 
 use controller::planner::warm::Trajectory;
 use controller::planner::*;
@@ -236,7 +237,7 @@ fn one_obstacle_debug_path_is_safe_and_consistent() {
 }
 
 #[test]
-#[ignore = "heavy: run with --release -- --ignored"]
+#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
 fn six_scenarios_are_safe_and_dynamically_consistent() {
     for name in SCENARIOS {
         let l = load(name);
@@ -292,7 +293,7 @@ fn converged_params(l: &config::Loaded) -> config::Params {
 }
 
 #[test]
-#[ignore = "heavy: run with --release -- --ignored"]
+#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
 fn minimum_time_is_faster_and_minimum_distance_is_shorter() {
     let l = load("free_space");
     let mut pt = converged_params(&l);
@@ -314,7 +315,7 @@ fn minimum_time_is_faster_and_minimum_distance_is_shorter() {
 }
 
 #[test]
-#[ignore = "heavy: run with --release -- --ignored"]
+#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
 fn more_steering_weight_gives_less_steering_use() {
     let l = load("one_obstacle");
     let mut lo = converged_params(&l);
@@ -331,7 +332,7 @@ fn more_steering_weight_gives_less_steering_use() {
 }
 
 #[test]
-#[ignore = "heavy: run with --release -- --ignored"]
+#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
 fn three_warm_starts_of_one_homotopy_agree_within_one_percent() {
     let l = load("one_obstacle");
     let params = converged_params(&l);
