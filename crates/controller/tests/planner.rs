@@ -237,7 +237,10 @@ fn one_obstacle_debug_path_is_safe_and_consistent() {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
 fn six_scenarios_are_safe_and_dynamically_consistent() {
     for name in SCENARIOS {
         let l = load(name);
@@ -293,7 +296,10 @@ fn converged_params(l: &config::Loaded) -> config::Params {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
 fn minimum_time_is_faster_and_minimum_distance_is_shorter() {
     let l = load("free_space");
     let mut pt = converged_params(&l);
@@ -315,7 +321,10 @@ fn minimum_time_is_faster_and_minimum_distance_is_shorter() {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
 fn more_steering_weight_gives_less_steering_use() {
     let l = load("one_obstacle");
     let mut lo = converged_params(&l);
@@ -332,7 +341,10 @@ fn more_steering_weight_gives_less_steering_use() {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy in a debug build: run with --release")]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
 fn three_warm_starts_of_one_homotopy_agree_within_one_percent() {
     let l = load("one_obstacle");
     let params = converged_params(&l);

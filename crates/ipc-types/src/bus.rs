@@ -201,6 +201,29 @@ impl Bus {
     }
 }
 
+/// Polls `count` every millisecond until it reaches `n`; an error naming the `port` kind and the
+/// topic after `timeout`.
+fn wait_for_count(
+    topic: Topic,
+    port: &str,
+    n: usize,
+    timeout: Duration,
+    count: impl Fn() -> usize,
+) -> Result<(), BusError> {
+    let t0 = Instant::now();
+    while count() < n {
+        if t0.elapsed() > timeout {
+            return Err(BusError(format!(
+                "no {port} on {} after {timeout:?} (have {}, need {n})",
+                topic.name(),
+                count()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
+}
+
 /// A publisher and its service.
 pub struct Outbox<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> {
     publisher: Pub<T>,
@@ -232,19 +255,7 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
 
     /// Waits until at least `n` subscribers are connected, or `timeout` passes.
     pub fn wait_for_subscribers(&self, n: usize, timeout: Duration) -> Result<(), BusError> {
-        let t0 = Instant::now();
-        while self.subscribers() < n {
-            if t0.elapsed() > timeout {
-                return Err(BusError(format!(
-                    "no subscriber on {} after {:?} (have {}, need {n})",
-                    self.topic.name(),
-                    timeout,
-                    self.subscribers()
-                )));
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        Ok(())
+        wait_for_count(self.topic, "subscriber", n, timeout, || self.subscribers())
     }
 }
 
@@ -312,18 +323,7 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     /// allocates for it) on the first receive after a publisher appears, and a process that
     /// counts its allocations after init wants that inside init.
     pub fn wait_for_publishers(&self, n: usize, timeout: Duration) -> Result<(), BusError> {
-        let t0 = Instant::now();
-        while self.publishers() < n {
-            if t0.elapsed() > timeout {
-                return Err(BusError(format!(
-                    "no publisher on {} after {:?} (have {}, need {n})",
-                    self.topic.name(),
-                    timeout,
-                    self.publishers()
-                )));
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
+        wait_for_count(self.topic, "publisher", n, timeout, || self.publishers())?;
         // A sample that is already there stays queued; only the connection is made here.
         let _ = self.subscriber.has_samples();
         Ok(())
