@@ -3,7 +3,7 @@
 //! processes (`src/bin/`) are built from.
 #![deny(missing_docs)]
 
-pub mod alloc_count;
+pub use ipc_types::alloc_count;
 pub mod baseline;
 pub mod estimator;
 pub mod mpc;

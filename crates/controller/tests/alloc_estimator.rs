@@ -10,7 +10,7 @@ use controller::estimator::testsim::{
 use controller::estimator::tracker::predict_horizon;
 use controller::estimator::{Estimator, EstimatorOutput, EstimatorSetup};
 
-// The workspace's counting allocator (controller::alloc_count); one #[test] in this file.
+// The workspace's counting allocator (ipc_types::alloc_count, re-exported as controller::alloc_count); one #[test] in this file.
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
 

@@ -12,7 +12,7 @@ use ipc_types::{EgoEstimate, MapObstacle, MapSnapshot, Pose, Track, TrackList};
 use mpc_common::*;
 use std::f64::consts::FRAC_PI_2;
 
-// The workspace's counting allocator (controller::alloc_count); one #[test] in this file.
+// The workspace's counting allocator (ipc_types::alloc_count, re-exported as controller::alloc_count); one #[test] in this file.
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
 

@@ -8,6 +8,8 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 
+#[cfg(feature = "std")]
+pub mod alloc_count;
 #[cfg(feature = "bus")]
 pub mod bus;
 pub mod can;

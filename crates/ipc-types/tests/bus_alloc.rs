@@ -10,56 +10,16 @@
 //! associated type of the sealed `Service` trait, so it cannot be replaced from outside the
 //! crate; publish-subscribe has no loan that avoids it.
 
+use ipc_types::alloc_count::{counted, uncounted, CountingAlloc};
 use ipc_types::bus::{Bus, Topic};
 use ipc_types::{Actuation, ControllerState};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNT_HERE.with(|c| c.get()) {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: `p` came from `System.alloc` with the same layout.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        count();
-        // SAFETY: as above.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 /// The two tests run one after the other: a node of one test going away (e.g. on a failure)
 /// would otherwise show up in the other's counts.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// Allocations of this thread while `f` runs.
-fn counted(f: impl FnOnce()) -> u64 {
-    let before = ALLOCS.load(Ordering::SeqCst);
-    COUNT_HERE.with(|c| c.set(true));
-    f();
-    COUNT_HERE.with(|c| c.set(false));
-    ALLOCS.load(Ordering::SeqCst) - before
-}
 
 #[test]
 fn one_allocation_per_sent_sample_none_per_received() {
@@ -95,10 +55,10 @@ fn one_allocation_per_sent_sample_none_per_received() {
             act_out.send(&a).expect("send");
             st_out.send(&s).expect("send");
             // Keep the queues short; receiving is counted separately below.
-            COUNT_HERE.with(|c| c.set(false));
-            assert!(act_in.recv_into(&mut a).expect("recv"));
-            assert!(st_in.recv_into(&mut s).expect("recv"));
-            COUNT_HERE.with(|c| c.set(true));
+            uncounted(|| {
+                assert!(act_in.recv_into(&mut a).expect("recv"));
+                assert!(st_in.recv_into(&mut s).expect("recv"));
+            });
         }
     });
     assert_eq!(sends, 2 * N, "one allocation per loaned sample");
@@ -106,10 +66,10 @@ fn one_allocation_per_sent_sample_none_per_received() {
     let mut got = 0u64;
     let receives = counted(|| {
         for _ in 0..N {
-            COUNT_HERE.with(|c| c.set(false));
-            act_out.send(&a).expect("send");
-            st_out.send(&s).expect("send");
-            COUNT_HERE.with(|c| c.set(true));
+            uncounted(|| {
+                act_out.send(&a).expect("send");
+                st_out.send(&s).expect("send");
+            });
             got += u64::from(act_in.recv_into(&mut a).expect("recv"));
             got += u64::from(st_in.recv_into(&mut s).expect("recv"));
         }

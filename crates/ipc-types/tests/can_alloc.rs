@@ -2,43 +2,12 @@
 //! warm ticks under a counting global allocator (STYLE.md, "Prove it"). Only allocations of
 //! the test's own thread count (the test harness's threads allocate on their own schedule).
 
+use ipc_types::alloc_count::{counted, CountingAlloc};
 use ipc_types::can::*;
 use ipc_types::{Actuation, ActuationMode};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNT_HERE.with(|c| c.get()) {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: `p` came from `System.alloc` with the same layout.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        count();
-        // SAFETY: as above.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 fn tick(
     k: u64,
@@ -84,18 +53,16 @@ fn codec_allocates_nothing_after_construction() {
     for k in 0..10 {
         tick(k, &mut enc, &mut dec, &mut line);
     }
-    COUNT_HERE.with(|c| c.set(true));
-    let before = ALLOCS.load(Ordering::SeqCst);
     let mut complete = 0;
     let mut bytes = 0;
-    for k in 10..20_010 {
-        let (c, b) = tick(k, &mut enc, &mut dec, &mut line);
-        complete += c;
-        bytes += b;
-    }
-    let after = ALLOCS.load(Ordering::SeqCst);
-    COUNT_HERE.with(|c| c.set(false));
-    assert_eq!(after - before, 0, "allocations in 20 000 ticks");
+    let n = counted(|| {
+        for k in 10..20_010 {
+            let (c, b) = tick(k, &mut enc, &mut dec, &mut line);
+            complete += c;
+            bytes += b;
+        }
+    });
+    assert_eq!(n, 0, "allocations in 20 000 ticks");
     assert_eq!(complete, 20_000);
     assert!(bytes > 0);
 }

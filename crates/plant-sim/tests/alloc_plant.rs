@@ -4,44 +4,12 @@
 
 mod common;
 
+use ipc_types::alloc_count::{counted, CountingAlloc};
 use ipc_types::{Actuation, SensorFrame, Truth};
 use plant_sim::Plant;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
-struct Counting;
-
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    if COUNT_HERE.with(|c| c.get()) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: as for `alloc` / `dealloc`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 #[test]
 fn thousand_ticks_allocate_nothing() {
@@ -85,20 +53,19 @@ turn_rate = 0.02
         ..Default::default()
     };
     plant.initial_frame(&mut frame);
-    COUNT_HERE.with(|c| c.set(true));
-
-    let before = ALLOCS.load(Ordering::SeqCst);
     let mut detections = 0u64;
-    for k in 0..1000u32 {
-        let c = (k % 97 != 0).then_some(&cmd);
-        plant.advance(c, &mut frame);
-        plant.fill_truth(&mut truth);
-        detections += frame.radar.count as u64;
-    }
-    let after = ALLOCS.load(Ordering::SeqCst);
-    assert_eq!(after - before, 0, "allocations in 1000 ticks");
+    let n = counted(|| {
+        for k in 0..1000u32 {
+            let c = (k % 97 != 0).then_some(&cmd);
+            plant.advance(c, &mut frame);
+            plant.fill_truth(&mut truth);
+            detections += frame.radar.count as u64;
+        }
+    });
+    assert_eq!(n, 0, "allocations in 1000 ticks");
     assert!(detections > 100, "the radar saw things ({detections})");
     // The counter does count.
-    let v = std::hint::black_box(vec![1u8; 16]);
-    assert!(ALLOCS.load(Ordering::SeqCst) > after && v.len() == 16);
+    let mut len = 0;
+    let n = counted(|| len = std::hint::black_box(vec![1u8; 16]).len());
+    assert!(n > 0 && len == 16);
 }
