@@ -3,6 +3,7 @@
 //! It reads the truth; nothing here is ever fed back to the controller or the planner.
 
 use config::Loaded;
+use controller::path::TrackedPath;
 use ipc_types::geometry::wrap_angle;
 use ipc_types::{
     ControllerState, ControllerTiming, Outcome, PathMsg, PathStatus, PlanRequest, PlannerTiming,
@@ -374,53 +375,54 @@ fn rms_and_max(e: &[f64]) -> (f64, f64) {
 }
 
 /// Lateral deviation of the true rear-axle position from the path the controller followed, at
-/// every controller tick with a path: signed distance to the nearest path point's tangent (as
-/// the controller's `TrackedPath::lateral_error`), with the nearest point searched in a window
-/// around the previous one (so a path that comes back near itself is not cut short) and, when a
-/// path is installed, over the whole path.
+/// every controller tick with a path: `TrackedPath::lateral_error` (the controller's own signed
+/// error at the nearest point), with the nearest point searched over the whole path when a path
+/// is installed and then in a window around the previous one, not cut at direction segments
+/// (`TrackedPath::update_nearest` fed with truth stalled on a run: 2.5 m RMS for pure pursuit on
+/// two_obstacles at seed 3, against 0.13 m with this search).
 fn true_lateral_errors(rec: &RunRecord) -> Vec<f64> {
     /// Points searched behind and ahead of the previous nearest point.
     const BACK: usize = 20;
     const AHEAD: usize = 80;
     let mut out = Vec::with_capacity(rec.states.len());
-    let mut path: Option<&PathMsg> = None;
-    let mut nearest = 0usize;
+    let mut path = TrackedPath::default();
     for s in rec.states.iter().filter(|s| s.path_request_id != 0) {
         let i = rec.truths.partition_point(|t| t.tick < s.tick);
         let Some(t) = rec.truths.get(i).filter(|t| t.tick == s.tick) else {
             continue;
         };
         let (x, y) = (t.truck.x, t.truck.y);
-        let fresh = path.is_none_or(|p| p.request_id != s.path_request_id);
+        let fresh = !path.valid || path.msg.request_id != s.path_request_id;
         if fresh {
-            path = rec
+            match rec
                 .path_msgs
                 .iter()
                 .find(|m| m.request_id == s.path_request_id)
-                .map(|m| &**m);
+            {
+                Some(m) => path.install(m),
+                None => path.valid = false,
+            }
         }
-        let Some(p) = path.filter(|p| p.count > 0) else {
+        if !path.valid {
             continue;
-        };
-        let pts = p.points();
+        }
+        let pts = path.msg.points();
         let (lo, hi) = if fresh {
             (0, pts.len() - 1)
         } else {
             (
-                nearest.saturating_sub(BACK),
-                (nearest + AHEAD).min(pts.len() - 1),
+                path.nearest.saturating_sub(BACK),
+                (path.nearest + AHEAD).min(pts.len() - 1),
             )
         };
-        nearest = (lo..=hi)
+        path.nearest = (lo..=hi)
             .min_by(|&a, &b| {
                 let da = (pts[a].x - x).hypot(pts[a].y - y);
                 let db = (pts[b].x - x).hypot(pts[b].y - y);
                 da.total_cmp(&db)
             })
             .unwrap_or(lo);
-        let q = &pts[nearest];
-        let (sn, cs) = q.heading.sin_cos();
-        out.push(-sn * (x - q.x) + cs * (y - q.y));
+        out.push(path.lateral_error(x, y));
     }
     out
 }
