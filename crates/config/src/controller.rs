@@ -55,6 +55,17 @@ impl TryFrom<MethodRepr> for MovingObstacleMethod {
     }
 }
 
+impl std::str::FromStr for MovingObstacleMethod {
+    type Err = String;
+    /// `1`, `2`, `3`, `4` or `auto`, as on a command line (`--method`).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.parse::<i64>() {
+            Ok(n) => Self::try_from(MethodRepr::Number(n)),
+            Err(_) => Self::try_from(MethodRepr::Name(s.to_string())),
+        }
+    }
+}
+
 /// When the truck counts as arrived.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]

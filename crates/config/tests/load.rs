@@ -43,3 +43,21 @@ wheel_count = 6
     let l = config::load_scenario_str(&ok, "t.toml").unwrap();
     assert_eq!(l.params.vehicle.mass_kg, 9000.0);
 }
+
+#[test]
+fn moving_obstacle_method_parses_from_a_command_line_word() {
+    use config::MovingObstacleMethod as M;
+    for (s, m) in [
+        ("1", M::PassBehind),
+        ("2", M::Yield),
+        ("3", M::PassAhead),
+        ("4", M::TimeVarying),
+        ("auto", M::Auto),
+    ] {
+        assert_eq!(s.parse::<M>(), Ok(m), "{s}");
+    }
+    for s in ["0", "5", "Auto", "", "two"] {
+        let e = s.parse::<M>().unwrap_err();
+        assert!(e.contains("allowed 1, 2, 3, 4 or \"auto\""), "{s}: {e}");
+    }
+}

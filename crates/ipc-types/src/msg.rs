@@ -630,6 +630,10 @@ pub struct Truth {
     pub truck: TruckState,
     /// Smallest footprint clearance over the run so far, checked at every integration step [m].
     pub min_clearance_m: f64,
+    /// The same, to static obstacles only (infinite without one) [m].
+    pub min_clearance_static_m: f64,
+    /// The same, to moving obstacles only (infinite without one) [m].
+    pub min_clearance_moving_m: f64,
     /// Path length of the true trajectory so far [m].
     pub path_length_m: f64,
     /// Collision events so far.
@@ -652,6 +656,8 @@ impl Default for Truth {
             tick: 0,
             truck: TruckState::default(),
             min_clearance_m: f64::INFINITY,
+            min_clearance_static_m: f64::INFINITY,
+            min_clearance_moving_m: f64::INFINITY,
             path_length_m: 0.0,
             collisions: 0,
             obstacle_count: 0,

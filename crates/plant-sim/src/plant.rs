@@ -120,6 +120,8 @@ pub struct Plant {
     stopping: bool,
     stop_vref: f64,
     min_clearance: f64,
+    /// The same, split by obstacle kind: `[static, moving]` [m].
+    min_clearance_kind: [f64; 2],
     path_length: f64,
     collisions: u32,
     in_collision: [bool; MAX_WORLD_OBSTACLES],
@@ -219,6 +221,7 @@ impl Plant {
             stopping: false,
             stop_vref: 0.0,
             min_clearance: f64::INFINITY,
+            min_clearance_kind: [f64::INFINITY; 2],
             path_length: 0.0,
             collisions: 0,
             in_collision: [false; MAX_WORLD_OBSTACLES],
@@ -356,6 +359,8 @@ impl Plant {
                 .footprint
                 .circle_clearance(s.x, s.y, s.psi, o.x, o.y, o.radius);
             self.min_clearance = self.min_clearance.min(d);
+            let k = usize::from(self.world.is_moving(i));
+            self.min_clearance_kind[k] = self.min_clearance_kind[k].min(d);
             let hit = d < 0.0;
             if hit && !self.in_collision[i] {
                 self.collisions = self.collisions.saturating_add(1);
@@ -388,6 +393,8 @@ impl Plant {
         truth.tick = self.tick;
         truth.truck = self.state;
         truth.min_clearance_m = self.min_clearance;
+        truth.min_clearance_static_m = self.min_clearance_kind[0];
+        truth.min_clearance_moving_m = self.min_clearance_kind[1];
         truth.path_length_m = self.path_length;
         truth.collisions = self.collisions;
         truth.outcome = self.outcome;
@@ -442,6 +449,18 @@ impl Plant {
     /// Smallest footprint clearance so far, over every sub-step [m].
     pub fn min_clearance_m(&self) -> f64 {
         self.min_clearance
+    }
+
+    /// Smallest footprint clearance so far to a static obstacle, over every sub-step [m]
+    /// (infinite without one).
+    pub fn min_clearance_static_m(&self) -> f64 {
+        self.min_clearance_kind[0]
+    }
+
+    /// Smallest footprint clearance so far to a moving obstacle, over every sub-step [m]
+    /// (infinite without one).
+    pub fn min_clearance_moving_m(&self) -> f64 {
+        self.min_clearance_kind[1]
     }
 
     /// Length of the true path so far [m].

@@ -196,6 +196,11 @@ impl World {
         &self.states[..self.count]
     }
 
+    /// True when obstacle `i` (an index into [`World::states`]) is a moving one.
+    pub fn is_moving(&self, i: usize) -> bool {
+        self.specs[i].moving
+    }
+
     /// Number of obstacles.
     pub fn len(&self) -> usize {
         self.count

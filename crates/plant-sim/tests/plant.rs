@@ -127,6 +127,8 @@ fn driving_into_an_obstacle_is_a_collision() {
     assert!(f.end_of_run);
     assert_eq!(p.collisions(), 1);
     assert!(p.min_clearance_m() < 0.0);
+    assert_eq!(p.min_clearance_static_m(), p.min_clearance_m());
+    assert_eq!(p.min_clearance_moving_m(), f64::INFINITY);
     // The bumper (4.6 m ahead) touched the circle (starts at 28 m) within the last tick.
     let x = p.state().x;
     assert!(
@@ -161,6 +163,14 @@ fn clearance_is_checked_at_every_sub_step() {
         (p.min_clearance_m() - expect).abs() < 1e-4,
         "{} vs {expect}",
         p.min_clearance_m()
+    );
+    assert_eq!(p.min_clearance_moving_m(), p.min_clearance_m());
+    assert_eq!(p.min_clearance_static_m(), f64::INFINITY);
+    let mut t = Truth::default();
+    p.fill_truth(&mut t);
+    assert_eq!(
+        (t.min_clearance_static_m, t.min_clearance_moving_m),
+        (f64::INFINITY, p.min_clearance_m())
     );
     assert_eq!(p.collisions(), 0);
 }

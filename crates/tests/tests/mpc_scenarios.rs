@@ -1,44 +1,128 @@
 //! Issue 5 through the three processes: every moving-obstacle scenario (and `busy_road`), at its
-//! own seed and method, reaches the goal without collision, keeps the MPC's moving-obstacle
-//! margin, and the `methodN` scenarios really engage Method N (report.json `controller.method_ticks`).
+//! own seed and method and under every forced method (`truck-sim run --method M`), reaches the
+//! goal without collision and keeps the MPC's margins, and the `methodN` scenarios really engage
+//! Method N (report.json `controller.method_ticks`).
 use tests::*;
 
-fn run(name: &str) -> serde_json::Value {
-    run_report(&scenario(name), &out_dir(&format!("mpc-{name}")))
+/// config/controller.toml `[mpc] static_margin_m` and `moving_margin_m`.
+const STATIC_MARGIN_M: f64 = 0.5;
+const MOVING_MARGIN_M: f64 = 1.0;
+
+/// The moving-obstacle scenarios with the method their file sets (`None`: "auto").
+const SCENARIOS: [(&str, Option<usize>); 9] = [
+    ("crossing_left", None),
+    ("crossing_right", None),
+    ("oncoming", None),
+    ("cut_in", None),
+    ("method1", Some(1)),
+    ("method2", Some(2)),
+    ("method3", Some(3)),
+    ("method4", Some(4)),
+    // The deadline report's load case: 10 static and 3 moving obstacles.
+    ("busy_road", None),
+];
+
+fn run(name: &str, method: Option<&str>) -> serde_json::Value {
+    let file = scenario(name);
+    let out = out_dir(&format!("mpc-{name}-{}", method.unwrap_or("own")));
+    let mut args = vec![
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    if let Some(m) = method {
+        args.extend(["--method", m]);
+    }
+    let o = truck_sim(&args, std::time::Duration::from_secs(600));
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    report(&out)
+}
+
+/// What is wrong with one run's report (empty when nothing is).
+fn problems(r: &serde_json::Value) -> Vec<String> {
+    let mut p = Vec::new();
+    if r["controller_kind"] != "mpc" {
+        p.push(format!("controller {}", r["controller_kind"]));
+    }
+    if r["outcome"] != "goal_reached" {
+        p.push(format!("outcome {}", r["outcome"]));
+    }
+    if r["collisions"] != 0 {
+        p.push(format!("{} collisions", r["collisions"]));
+    }
+    // `null` (no obstacle of that kind) is infinite clearance.
+    let clear = |k: &str| r[k].as_f64().unwrap_or(f64::INFINITY);
+    let (s, m) = (
+        clear("min_clearance_static_m"),
+        clear("min_clearance_moving_m"),
+    );
+    if s < STATIC_MARGIN_M {
+        p.push(format!("static clearance {s:.3} m < {STATIC_MARGIN_M}"));
+    }
+    if m < MOVING_MARGIN_M {
+        p.push(format!("moving clearance {m:.3} m < {MOVING_MARGIN_M}"));
+    }
+    p
+}
+
+fn summary(r: &serde_json::Value) -> String {
+    format!(
+        "{} in {} s, clearance static {} / moving {} m, method ticks {}",
+        r["outcome"],
+        r["sim_time_s"],
+        r["min_clearance_static_m"],
+        r["min_clearance_moving_m"],
+        r["controller"]["method_ticks"]
+    )
 }
 
 #[test]
 fn moving_obstacle_scenarios_reach_the_goal_with_the_margin() {
-    // config/controller.toml [mpc] moving_margin_m, less 5 cm: the constraints are soft and the
-    // MPC plans on the estimate (crossing_right keeps 0.98 m at seed 7).
-    let margin = 1.0 - 0.05;
-    for (name, method) in [
-        ("crossing_left", None),
-        ("crossing_right", None),
-        ("oncoming", None),
-        ("cut_in", None),
-        ("method1", Some(1)),
-        ("method2", Some(2)),
-        ("method3", Some(3)),
-        ("method4", Some(4)),
-        // The deadline report's load case: 10 static and 3 moving obstacles.
-        ("busy_road", None),
-    ] {
-        let r = run(name);
+    let mut bad = Vec::new();
+    for (name, method) in SCENARIOS {
+        let r = run(name, None);
+        println!("{name}: {}", summary(&r));
         let ticks = &r["controller"]["method_ticks"];
-        println!(
-            "{name}: {} in {} s, min clearance {} m, method ticks {ticks}",
-            r["outcome"], r["sim_time_s"], r["min_clearance_m"]
-        );
-        assert_eq!(r["controller_kind"], "mpc", "{name}");
-        assert_eq!(r["outcome"], "goal_reached", "{name}: {r}");
-        assert_eq!(r["collisions"], 0, "{name}");
-        let clearance = r["min_clearance_m"].as_f64().unwrap();
-        assert!(clearance >= margin, "{name}: min clearance {clearance} m");
         let engaged: Vec<u64> = (0..4).map(|i| ticks[i].as_u64().unwrap()).collect();
-        assert!(engaged.iter().sum::<u64>() > 0, "{name}: no method engaged");
+        let mut p = problems(&r);
+        if engaged.iter().sum::<u64>() == 0 {
+            p.push("no method engaged".into());
+        }
         if let Some(m) = method {
-            assert!(engaged[m - 1] > 0, "{name}: Method {m} never engaged");
+            if engaged[m - 1] == 0 {
+                p.push(format!("Method {m} never engaged"));
+            }
+        }
+        if !p.is_empty() {
+            bad.push(format!("{name}: {}", p.join(", ")));
         }
     }
+    assert!(bad.is_empty(), "{bad:#?}");
+}
+
+#[test]
+fn every_scenario_under_every_forced_method_keeps_the_margins() {
+    // The acceptance's "each method that applies to it and under auto": all four and auto on
+    // every scenario (the README's methods table); the scenario's own setting is the test above.
+    let mut bad = Vec::new();
+    for (name, own) in SCENARIOS {
+        for m in ["1", "2", "3", "4", "auto"] {
+            if own.map(|n| n.to_string()).as_deref().unwrap_or("auto") == m {
+                continue;
+            }
+            let r = run(name, Some(m));
+            println!("{name} --method {m}: {}", summary(&r));
+            assert_eq!(r["controller"]["moving_obstacle_method"], m, "{name}");
+            let p = problems(&r);
+            if !p.is_empty() {
+                bad.push(format!("{name} --method {m}: {}", p.join(", ")));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{bad:#?}");
 }

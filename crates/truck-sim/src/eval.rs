@@ -180,6 +180,12 @@ pub struct Report {
     pub path_length_m: f64,
     /// Smallest footprint clearance to any obstacle over the run [m].
     pub min_clearance_m: f64,
+    /// The same, to static obstacles only [m] (`null` without one); against the MPC's
+    /// `static_margin_m`.
+    pub min_clearance_static_m: f64,
+    /// The same, to moving obstacles only [m] (`null` without one); against the MPC's
+    /// `moving_margin_m`.
+    pub min_clearance_moving_m: f64,
     /// Collision events.
     pub collisions: u32,
     /// Ticks the plant ran without a fresh command.
@@ -245,6 +251,8 @@ pub struct ControllerReport {
     pub qp_solve_us: Percentiles,
     /// Ticks with each moving-obstacle method engaged, Methods 1, 2, 3, 4 (4.3.3).
     pub method_ticks: [u64; 4],
+    /// The configured `moving_obstacle_method` (after `--method`): "1" … "4" or "auto".
+    pub moving_obstacle_method: String,
 }
 
 /// Planner figures.
@@ -485,6 +493,12 @@ pub fn build_report(
         },
         path_length_m: last.map(|t| t.path_length_m).unwrap_or(0.0),
         min_clearance_m: last.map(|t| t.min_clearance_m).unwrap_or(f64::INFINITY),
+        min_clearance_static_m: last
+            .map(|t| t.min_clearance_static_m)
+            .unwrap_or(f64::INFINITY),
+        min_clearance_moving_m: last
+            .map(|t| t.min_clearance_moving_m)
+            .unwrap_or(f64::INFINITY),
         collisions: last.map(|t| t.collisions).unwrap_or(0),
         stale_commands: last.map(|t| t.stale_commands).unwrap_or(0),
         controller: ControllerReport {
@@ -508,6 +522,14 @@ pub fn build_report(
             max_brake_demand_mps2: rec.max_brake_demand,
             max_lateral_accel_mps2: rec.max_lateral_accel,
             method_ticks: rec.method_ticks,
+            moving_obstacle_method: match p.controller.moving_obstacle_method {
+                config::MovingObstacleMethod::PassBehind => "1",
+                config::MovingObstacleMethod::Yield => "2",
+                config::MovingObstacleMethod::PassAhead => "3",
+                config::MovingObstacleMethod::TimeVarying => "4",
+                config::MovingObstacleMethod::Auto => "auto",
+            }
+            .into(),
             qp_solve_us: Percentiles {
                 p50: percentile(&rec.qp_solve_ns, 0.5) as f64 / 1000.0,
                 p99: percentile(&rec.qp_solve_ns, 0.99) as f64 / 1000.0,
@@ -583,12 +605,14 @@ pub fn summary(r: &Report) -> String {
     }
     let _ = writeln!(
         s,
-        "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m | collisions {}",
+        "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m (static {:.2}, moving {:.2}) | collisions {}",
         r.goal_error.position_m,
         r.goal_error.heading_rad,
         r.goal_error.speed_mps,
         r.path_length_m,
         r.min_clearance_m,
+        r.min_clearance_static_m,
+        r.min_clearance_moving_m,
         r.collisions
     );
     let _ = writeln!(
@@ -634,8 +658,8 @@ pub fn summary(r: &Report) -> String {
         let m = r.controller.method_ticks;
         let _ = writeln!(
             s,
-            "  moving-obstacle methods engaged (ticks): 1 pass behind {}, 2 yield {}, 3 pass ahead {}, 4 time-varying {}",
-            m[0], m[1], m[2], m[3]
+            "  moving-obstacle methods engaged (ticks, method {}): 1 pass behind {}, 2 yield {}, 3 pass ahead {}, 4 time-varying {}",
+            r.controller.moving_obstacle_method, m[0], m[1], m[2], m[3]
         );
     }
     s

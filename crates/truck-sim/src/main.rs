@@ -27,7 +27,7 @@ const HELP: &str = "\
 truck-sim — hierarchical MPC truck: run a scenario, check a scenario.
 
 USAGE:
-    truck-sim run SCENARIO.toml [--out DIR] [--realtime] [--seed N] [--can IFACE]
+    truck-sim run SCENARIO.toml [--out DIR] [--realtime] [--seed N] [--method M] [--can IFACE]
                   [--actuation iceoryx2|can]
     truck-sim plan SCENARIO.toml [--json FILE]
     truck-sim check SCENARIO.toml
@@ -48,6 +48,7 @@ OPTIONS:
     --out DIR     output folder
     --realtime    wall-clock mode (SCHED_FIFO/mlockall when permitted, warnings when not)
     --seed N      override the scenario's seed
+    --method M    override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
     --can IFACE   also send the CAN frames on this SocketCAN interface (default: vcan0 when it
                   exists; without one the frames travel on an iceoryx2 virtual bus)
     --actuation can
@@ -58,7 +59,7 @@ OPTIONS:
 
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
-    let args = match Args::parse(argv, &["out", "seed", "json", "can", "actuation"]) {
+    let args = match Args::parse(argv, &["out", "seed", "method", "json", "can", "actuation"]) {
         Ok(a) => a,
         Err(e) => die(&e),
     };
@@ -462,7 +463,15 @@ fn stderr_tail(dir: &Path, name: &str) -> String {
 }
 
 fn run(args: &Args) -> i32 {
-    let unknown = args.unknown(&["out", "realtime", "seed", "can", "actuation", "help"]);
+    let unknown = args.unknown(&[
+        "out",
+        "realtime",
+        "seed",
+        "method",
+        "can",
+        "actuation",
+        "help",
+    ]);
     if !unknown.is_empty() {
         die(&format!(
             "unknown options {unknown:?}; see truck-sim --help"
@@ -483,6 +492,15 @@ fn run(args: &Args) -> i32 {
             .unwrap_or_else(|_| die(&format!("--seed {s}: expected a whole number")));
         extra.push("--seed".to_string());
         extra.push(s.to_string());
+    }
+    // The controller alone takes the method.
+    let mut controller_extra = Vec::new();
+    if let Some(m) = args.value("method") {
+        loaded.params.controller.moving_obstacle_method = m
+            .parse()
+            .unwrap_or_else(|e| die(&format!("--method {m}: {e}")));
+        controller_extra.push("--method".to_string());
+        controller_extra.push(m.to_string());
     }
     let realtime = args.flag("realtime");
     if realtime {
@@ -532,7 +550,7 @@ fn run(args: &Args) -> i32 {
     let mut procs = Vec::new();
     for name in ["planner", "controller", "plant-sim"] {
         // Only the plant has noise; the seed goes to it alone.
-        let args: Vec<String> = if name == "plant-sim" {
+        let mut args: Vec<String> = if name == "plant-sim" {
             extra.clone()
         } else {
             extra
@@ -541,6 +559,9 @@ fn run(args: &Args) -> i32 {
                 .cloned()
                 .collect()
         };
+        if name == "controller" {
+            args.extend(controller_extra.iter().cloned());
+        }
         match spawn(name, &path, &run_id, &dir, &args) {
             Ok(p) => procs.push(p),
             Err(e) => {

@@ -16,7 +16,7 @@ const HELP: &str = "\
 controller — the truck's controller process (EKF, map, tracking, low-level control).
 
 USAGE:
-    controller SCENARIO.toml [--run-id ID] [--realtime] [--recorder]
+    controller SCENARIO.toml [--run-id ID] [--realtime] [--recorder] [--method M]
 
 It subscribes to the sensor frames of plant-sim and answers each with an actuation command
 (vRef, brake demand, curvature demand); it asks the planner for paths. Start plant-sim and
@@ -29,6 +29,7 @@ OPTIONS:
                   mlockall and CPU pinning from [controller.realtime] when permitted
                   (a warning when not); default is lockstep
     --recorder    a recorder (truck-sim) subscribes too: wait for it as well
+    --method M    override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
     -h, --help    this text
 ";
 
@@ -36,7 +37,7 @@ fn main() {
     process::child_main(
         "controller",
         HELP,
-        &["run-id"],
+        &["run-id", "method"],
         &["realtime", "recorder"],
         run,
     );
@@ -44,7 +45,11 @@ fn main() {
 
 fn run(args: &Args) -> Result<(), String> {
     let path = PathBuf::from(&args.positional[0]);
-    let loaded = config::load_scenario(&path).map_err(|e| e.to_string())?;
+    let mut loaded = config::load_scenario(&path).map_err(|e| e.to_string())?;
+    if let Some(m) = args.value("method") {
+        loaded.params.controller.moving_obstacle_method =
+            m.parse().map_err(|e| format!("--method: {e}"))?;
+    }
     let realtime = args.flag("realtime");
     let rec = usize::from(args.flag("recorder"));
     let run_id = args.value("run-id").unwrap_or("manual");
