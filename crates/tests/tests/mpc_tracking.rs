@@ -6,21 +6,22 @@
 //!   the error the controller sees and steers out: the MPC's is smaller than pure pursuit's at
 //!   every seed.
 //!
-//! The issue's second bound, at most half of pure pursuit's, is **not met** and not asserted:
-//! - of the truth it cannot be: the true deviation is the control error plus the position
-//!   estimate's lateral error, which with GPS σ 0.5 m is 0.04–0.10 m RMS here (causal bound
-//!   about 0.065 m, README "Tracking"), the larger part and the same under both controllers;
-//! - of the estimate the mean ratio was 0.49 until session 3 and is 0.54 since session 4's
-//!   planner change (MPC 0.0285 m, unchanged; pure pursuit 0.053 m instead of 0.059 m on the
-//!   new paths; per seed 0.41–0.73).
+//! The issue's second bound, at most half of pure pursuit's, is **not met** on the scenario's
+//! sensors and not asserted there: the true deviation is the control error plus the position
+//! estimate's lateral error, which with GPS σ 0.5 m is 0.04–0.10 m RMS here (causal bound about
+//! 0.065 m, README "Tracking"), the larger part and the same under both controllers. Measured
+//! (session 5): of the truth MPC 0.066 m, pure pursuit 0.094 m (mean ratio 0.70, 0.88 at seed
+//! 13); of the estimate 0.0285 against 0.070 m (0.41; per seed 0.16–0.73). A regression guard on
+//! the estimate's mean ratio (≤ 0.6) stays.
 //!
-//! A regression guard on the estimate's mean ratio (≤ 0.6) stays, so the MPC losing its lead
-//! shows up here. Measured (session 4): of the truth MPC 0.066 m, pure pursuit 0.080 m (ratio
-//! 0.82).
+//! The second test takes the estimation error out: the same runs with an RTK-grade GPS
+//! (σ 0.02 m). There the MPC's true deviation is at most half of pure pursuit's at every seed
+//! (session 5: 0.012 against 0.075 m on average, per seed 0.06–0.43).
 use tests::*;
 
-fn run(kind: &str, seed: u64) -> serde_json::Value {
-    let out = out_dir(&format!("tracking-{kind}-{seed}"));
+/// `two_obstacles` with `[controller] kind = KIND`, seed `seed` and `extra` appended.
+fn run(kind: &str, seed: u64, extra: &str) -> serde_json::Value {
+    let out = out_dir(&format!("tracking-{kind}-{seed}-{}", extra.len()));
     std::fs::create_dir_all(&out).unwrap();
     let text = std::fs::read_to_string(scenario("two_obstacles")).unwrap();
     let line = text
@@ -34,7 +35,8 @@ fn run(kind: &str, seed: u64) -> serde_json::Value {
     let file = out.join("two_obstacles.toml");
     let text = text
         .replace(line, &format!("kind = \"{kind}\""))
-        .replace(seed_line, &format!("seed = {seed}"));
+        .replace(seed_line, &format!("seed = {seed}"))
+        + extra;
     std::fs::write(&file, text).unwrap();
     run_report(&file, &out)
 }
@@ -50,8 +52,8 @@ fn mpc_tracks_two_obstacles_within_0_3_m_and_closer_than_pure_pursuit() {
             .unwrap_or_else(|| panic!("tracking.{k} in {r}"))
     };
     for seed in seeds {
-        let pp = run("pure_pursuit", seed);
-        let mpc = run("mpc", seed);
+        let pp = run("pure_pursuit", seed, "");
+        let mpc = run("mpc", seed, "");
         for r in [&pp, &mpc] {
             assert_eq!(r["outcome"], "goal_reached", "seed {seed}: {r}");
             assert_eq!(r["collisions"], 0, "seed {seed}");
@@ -101,5 +103,42 @@ fn mpc_tracks_two_obstacles_within_0_3_m_and_closer_than_pure_pursuit() {
         "regression guard: mean MPC {} m against pure pursuit {} m (of the estimate)",
         mpc_sum.0 / n,
         pp_sum.0 / n
+    );
+}
+
+#[test]
+fn with_an_rtk_gps_the_mpc_halves_pure_pursuits_true_deviation() {
+    // Appended as the last table of the scenario file.
+    let rtk = "\n[sensors.gps]\nposition_std_m = 0.02\n";
+    let (mut pp_sum, mut mpc_sum) = (0.0, 0.0);
+    for seed in [13, 1, 2, 3, 4, 5] {
+        let pp = run("pure_pursuit", seed, rtk);
+        let mpc = run("mpc", seed, rtk);
+        for r in [&pp, &mpc] {
+            assert_eq!(r["outcome"], "goal_reached", "seed {seed}: {r}");
+            assert_eq!(r["collisions"], 0, "seed {seed}");
+            let e = r["estimator"]["position_rmse_m"].as_f64().unwrap();
+            assert!(
+                e < 0.03,
+                "seed {seed}: position RMSE {e} m with the RTK GPS"
+            );
+        }
+        let t = |r: &serde_json::Value| r["tracking"]["lateral_rms_m"].as_f64().unwrap();
+        let (true_pp, true_mpc) = (t(&pp), t(&mpc));
+        println!(
+            "two_obstacles, RTK GPS, seed {seed}: true lateral RMS pure pursuit {true_pp:.4} m, \
+             MPC {true_mpc:.4} m (ratio {:.2})",
+            true_mpc / true_pp
+        );
+        assert!(
+            true_mpc <= 0.5 * true_pp,
+            "seed {seed}: MPC {true_mpc} m against pure pursuit {true_pp} m"
+        );
+        pp_sum += true_pp;
+        mpc_sum += true_mpc;
+    }
+    println!(
+        "mean ratio of the truth with the RTK GPS: {:.2}",
+        mpc_sum / pp_sum
     );
 }

@@ -605,14 +605,14 @@ pub fn summary(r: &Report) -> String {
     }
     let _ = writeln!(
         s,
-        "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m (static {:.2}, moving {:.2}) | collisions {}",
+        "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m (static {}, moving {}) | collisions {}",
         r.goal_error.position_m,
         r.goal_error.heading_rad,
         r.goal_error.speed_mps,
         r.path_length_m,
         r.min_clearance_m,
-        r.min_clearance_static_m,
-        r.min_clearance_moving_m,
+        clearance_text(r.min_clearance_static_m),
+        clearance_text(r.min_clearance_moving_m),
         r.collisions
     );
     let _ = writeln!(
@@ -663,6 +663,16 @@ pub fn summary(r: &Report) -> String {
         );
     }
     s
+}
+
+/// A clearance for the summary line: two decimals, or "none" when no obstacle of that kind was
+/// there (infinite).
+fn clearance_text(c: f64) -> String {
+    if c.is_finite() {
+        format!("{c:.2}")
+    } else {
+        "none".into()
+    }
 }
 
 /// `trajectory.svg`: map bounds, obstacles (moving ones with their tracks), planned paths, the
