@@ -65,6 +65,9 @@ pub struct MpcParams {
     pub static_margin_m: f64,
     /// Clearance kept between the truck's covering circles and a moving obstacle [m].
     pub moving_margin_m: f64,
+    /// Constraint tightening for moving obstacles: the rows keep `moving_margin_m` plus this, so
+    /// that the true clearance keeps `moving_margin_m` despite the track's position error [m].
+    pub moving_buffer_m: f64,
     /// Circles covering the footprint along its length (1..=4).
     pub footprint_circles: usize,
     /// An obstacle row enters the QP when the linearisation point is closer than this to it [m].
@@ -147,6 +150,7 @@ impl MpcParams {
             ("state_slack_linear", self.state_slack_linear),
             ("static_margin_m", self.static_margin_m),
             ("moving_margin_m", self.moving_margin_m),
+            ("moving_buffer_m", self.moving_buffer_m),
             ("conflict_buffer_m", self.conflict_buffer_m),
             ("release_hold_s", self.release_hold_s),
             ("pass_ahead_gap_s", self.pass_ahead_gap_s),

@@ -1043,7 +1043,7 @@ impl LowLevelMpc {
                 continue;
             }
             let t = self.slots[si].track;
-            let r = t.radius + self.circle_r + self.p.moving_margin_m;
+            let r = t.radius + self.circle_r + self.p.moving_margin_m + self.p.moving_buffer_m;
             let mut conflict = false;
             let mut closeness = f64::INFINITY;
             for k in 0..=n {
