@@ -121,6 +121,9 @@ pub struct ReplanParams {
     pub initial_position_std_m: f64,
     /// ...or at the latest this long after the first tick [s], whatever the estimate.
     pub initial_max_wait_s: f64,
+    /// A controlled stop that has stood still this long asks for a new plan from where the
+    /// truck stands (`ReplanReason::Stuck`) [s].
+    pub stuck_s: f64,
 }
 
 /// The controller process.
@@ -193,6 +196,7 @@ impl ControllerParams {
             &f("replan.initial_max_wait_s"),
             self.replan.initial_max_wait_s,
         );
+        iss.positive(&f("replan.stuck_s"), self.replan.stuck_s);
         self.estimator.validate(iss, &f("estimator"));
         self.mpc.validate(iss, &f("mpc"));
     }

@@ -3,7 +3,8 @@
 //!
 //! Plan requests follow Algorithm 3 on the controller side: an `Initial` request at the first
 //! tick, `MapChanged` when the map version moved since the last request, `OffPath` when the
-//! truck is further than `replan.off_path_m` from its path; at most one request outstanding and
+//! truck is further than `replan.off_path_m` from its path, `Stuck` when a controlled stop has
+//! stood still for `replan.stuck_s`; at most one request outstanding and
 //! at most one per `replan.min_interval_s`. In lockstep a request made at tick k takes effect at
 //! tick `k + planning_latency_s * rate` ([`PlanRequest::effective_tick`]); the runtime waits for
 //! the answer there, so a run is deterministic however long the solve took in wall time.
@@ -94,6 +95,10 @@ pub struct ControllerCore {
     requested_map_version: u32,
     seq: u64,
     last_curvature: f64,
+    /// Consecutive ticks of a controlled stop standing still.
+    stuck_ticks: u64,
+    /// `replan.stuck_s` in ticks.
+    stuck_limit_ticks: u64,
 }
 
 impl ControllerCore {
@@ -149,6 +154,8 @@ impl ControllerCore {
             requested_map_version: 0,
             seq: 0,
             last_curvature: 0.0,
+            stuck_ticks: 0,
+            stuck_limit_ticks: (params.controller.replan.stuck_s * rate).round() as u64,
             mpc_engaged: false,
             mpc_methods: 0,
             params,
@@ -231,6 +238,8 @@ impl ControllerCore {
                     > self.params.controller.replan.off_path_m
             {
                 Some(ReplanReason::OffPath)
+            } else if self.path.valid && self.stuck_ticks >= self.stuck_limit_ticks {
+                Some(ReplanReason::Stuck)
             } else {
                 None
             };
@@ -254,6 +263,7 @@ impl ControllerCore {
                 self.outstanding = Some((id, effective));
                 self.last_request_tick = Some(tick);
                 self.requested_map_version = self.est.map.version;
+                self.stuck_ticks = 0;
             }
         }
 
@@ -338,6 +348,12 @@ impl ControllerCore {
             status = TickStatus::NonFiniteCaught;
         }
         self.last_curvature = a.curvature_demand_1pm;
+        let standing = self.est.ego.pose.speed.abs() < crate::mpc::STANDING_SPEED_MPS;
+        self.stuck_ticks = if a.mode == ActuationMode::ControlledStop && standing {
+            self.stuck_ticks + 1
+        } else {
+            0
+        };
         self.seq += 1;
         out.actuation = a;
 

@@ -397,6 +397,9 @@ pub enum ReplanReason {
     MapChanged = 1,
     /// The truck is far off the current path.
     OffPath = 2,
+    /// The truck has stood in a controlled stop for `[controller.replan] stuck_s`: plan again
+    /// from where it stands (the planner always re-plans for this reason).
+    Stuck = 3,
 }
 
 /// Controller → planner: plan from `ego` to `goal` over `map`.

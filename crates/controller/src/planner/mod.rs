@@ -697,7 +697,7 @@ impl HighLevelPlanner {
         out.effective_tick = req.effective_tick;
         out.map_version = req.map.version;
         if let Some(cur) = current {
-            if req.reason != ReplanReason::Initial
+            if !matches!(req.reason, ReplanReason::Initial | ReplanReason::Stuck)
                 && self.replan_reason(cur, &req.ego.pose, &req.map).is_none()
             {
                 out.count = 0;
