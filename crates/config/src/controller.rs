@@ -121,8 +121,8 @@ pub struct ReplanParams {
     pub initial_position_std_m: f64,
     /// ...or at the latest this long after the first tick [s], whatever the estimate.
     pub initial_max_wait_s: f64,
-    /// A controlled stop that has stood still this long asks for a new plan from where the
-    /// truck stands (`ReplanReason::Stuck`) [s].
+    /// A truck that has stood still this long, away from the goal, asks for a new plan from
+    /// where it stands (`ReplanReason::Stuck`) [s].
     pub stuck_s: f64,
 }
 

@@ -3,8 +3,9 @@
 //!
 //! Plan requests follow Algorithm 3 on the controller side: an `Initial` request at the first
 //! tick, `MapChanged` when the map version moved since the last request, `OffPath` when the
-//! truck is further than `replan.off_path_m` from its path, `Stuck` when a controlled stop has
-//! stood still for `replan.stuck_s`; at most one request outstanding and
+//! truck is further than `replan.off_path_m` from its path, `Stuck` when it has stood still for
+//! `replan.stuck_s` farther than twice the goal tolerance from the goal (whatever the command:
+//! a controlled stop, or an MPC answer of vRef 0); at most one request outstanding and
 //! at most one per `replan.min_interval_s`. In lockstep a request made at tick k takes effect at
 //! tick `k + planning_latency_s * rate` ([`PlanRequest::effective_tick`]); the runtime waits for
 //! the answer there, so a run is deterministic however long the solve took in wall time.
@@ -95,7 +96,7 @@ pub struct ControllerCore {
     requested_map_version: u32,
     seq: u64,
     last_curvature: f64,
-    /// Consecutive ticks of a controlled stop standing still.
+    /// Consecutive ticks standing still away from the goal.
     stuck_ticks: u64,
     /// `replan.stuck_s` in ticks.
     stuck_limit_ticks: u64,
@@ -348,8 +349,11 @@ impl ControllerCore {
             status = TickStatus::NonFiniteCaught;
         }
         self.last_curvature = a.curvature_demand_1pm;
-        let standing = self.est.ego.pose.speed.abs() < crate::mpc::STANDING_SPEED_MPS;
-        self.stuck_ticks = if a.mode == ActuationMode::ControlledStop && standing {
+        let p = self.est.ego.pose;
+        let standing = p.speed.abs() < crate::mpc::STANDING_SPEED_MPS;
+        let away = (p.x - self.goal.x).hypot(p.y - self.goal.y)
+            > 2.0 * self.params.controller.goal.position_m;
+        self.stuck_ticks = if standing && away {
             self.stuck_ticks + 1
         } else {
             0

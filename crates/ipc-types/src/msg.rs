@@ -397,8 +397,8 @@ pub enum ReplanReason {
     MapChanged = 1,
     /// The truck is far off the current path.
     OffPath = 2,
-    /// The truck has stood in a controlled stop for `[controller.replan] stuck_s`: plan again
-    /// from where it stands (the planner always re-plans for this reason).
+    /// The truck has stood still, away from the goal, for `[controller.replan] stuck_s`: plan
+    /// again from where it stands (the planner always re-plans for this reason).
     Stuck = 3,
 }
 

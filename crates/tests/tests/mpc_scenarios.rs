@@ -128,34 +128,46 @@ fn every_scenario_under_every_forced_method_keeps_the_margins() {
 }
 
 #[test]
-fn a_controlled_stop_that_stands_still_asks_for_a_new_plan_and_the_run_goes_on() {
-    // busy_road at seed 4 under forced Method 3: the truck yields beside the car standing on the
-    // road, swerves off its path (2.3 m, 0.8 rad) and stops with more obstacle slack than the
-    // stop releases at. Without the `Stuck` request it stood there until the 90 s timeout.
+fn a_truck_standing_still_off_its_path_asks_for_a_new_plan_and_the_run_goes_on() {
+    // busy_road under forced methods at other seeds. Method 3, seed 4: the truck yields beside
+    // the car standing on the road, swerves off its path (2.3 m, 0.8 rad) and stops with more
+    // obstacle slack than the controlled stop releases at. Method 2, seed 2: it swerves off the
+    // road to the left and the QP holds it there at vRef 0 (normal mode). Without the `Stuck`
+    // request both stood until the 90 s timeout.
     let file = scenario("busy_road");
-    let out = out_dir("mpc-busy_road-stuck");
-    let o = truck_sim(
-        &[
-            "run",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--method",
-            "3",
-            "--seed",
-            "4",
-        ],
-        std::time::Duration::from_secs(600),
-    );
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r = report(&out);
-    println!("busy_road --method 3 --seed 4: {}", summary(&r));
-    let requests: Vec<ipc_types::msg::PlanRequest> = read_log(&out.join("log/plan_request.bin"));
-    let stuck = requests
-        .iter()
-        .filter(|q| q.reason == ipc_types::msg::ReplanReason::Stuck)
-        .count();
-    assert!(stuck >= 1, "no Stuck request among {}", requests.len());
-    assert_eq!(r["outcome"], "goal_reached", "{r}");
-    assert_eq!(r["collisions"], 0);
+    for (method, seed) in [("3", "4"), ("2", "2")] {
+        let out = out_dir(&format!("mpc-busy_road-stuck-{method}-{seed}"));
+        let o = truck_sim(
+            &[
+                "run",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--method",
+                method,
+                "--seed",
+                seed,
+            ],
+            std::time::Duration::from_secs(600),
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r = report(&out);
+        println!("busy_road --method {method} --seed {seed}: {}", summary(&r));
+        let requests: Vec<ipc_types::msg::PlanRequest> =
+            read_log(&out.join("log/plan_request.bin"));
+        let stuck = requests
+            .iter()
+            .filter(|q| q.reason == ipc_types::msg::ReplanReason::Stuck)
+            .count();
+        assert!(
+            stuck >= 1,
+            "Method {method}, seed {seed}: no Stuck request among {}",
+            requests.len()
+        );
+        assert_eq!(
+            r["outcome"], "goal_reached",
+            "Method {method}, seed {seed}: {r}"
+        );
+        assert_eq!(r["collisions"], 0);
+    }
 }
