@@ -22,9 +22,19 @@ const SCENARIOS: [(&str, Option<usize>); 9] = [
     ("busy_road", None),
 ];
 
-fn run(name: &str, method: Option<&str>) -> serde_json::Value {
+/// `truck-sim run` of scenario `name`, with `--method` and `--seed` when given; the report and
+/// the output folder.
+fn run_with(
+    name: &str,
+    method: Option<&str>,
+    seed: Option<&str>,
+) -> (serde_json::Value, std::path::PathBuf) {
     let file = scenario(name);
-    let out = out_dir(&format!("mpc-{name}-{}", method.unwrap_or("own")));
+    let out = out_dir(&format!(
+        "mpc-{name}-{}-{}",
+        method.unwrap_or("own"),
+        seed.unwrap_or("own")
+    ));
     let mut args = vec![
         "run",
         file.to_str().unwrap(),
@@ -34,13 +44,20 @@ fn run(name: &str, method: Option<&str>) -> serde_json::Value {
     if let Some(m) = method {
         args.extend(["--method", m]);
     }
+    if let Some(s) = seed {
+        args.extend(["--seed", s]);
+    }
     let o = truck_sim(&args, std::time::Duration::from_secs(600));
     assert!(
         o.status.success(),
         "{args:?}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    report(&out)
+    (report(&out), out)
+}
+
+fn run(name: &str, method: Option<&str>) -> serde_json::Value {
+    run_with(name, method, None).0
 }
 
 /// What is wrong with one run's report (empty when nothing is).
@@ -134,24 +151,8 @@ fn a_truck_standing_still_off_its_path_asks_for_a_new_plan_and_the_run_goes_on()
     // obstacle slack than the controlled stop releases at. Method 2, seed 2: it swerves off the
     // road to the left and the QP holds it there at vRef 0 (normal mode). Without the `Stuck`
     // request both stood until the 90 s timeout.
-    let file = scenario("busy_road");
     for (method, seed) in [("3", "4"), ("2", "2")] {
-        let out = out_dir(&format!("mpc-busy_road-stuck-{method}-{seed}"));
-        let o = truck_sim(
-            &[
-                "run",
-                file.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--method",
-                method,
-                "--seed",
-                seed,
-            ],
-            std::time::Duration::from_secs(600),
-        );
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let r = report(&out);
+        let (r, out) = run_with("busy_road", Some(method), Some(seed));
         println!("busy_road --method {method} --seed {seed}: {}", summary(&r));
         let requests: Vec<ipc_types::msg::PlanRequest> =
             read_log(&out.join("log/plan_request.bin"));
