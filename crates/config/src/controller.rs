@@ -55,6 +55,19 @@ impl TryFrom<MethodRepr> for MovingObstacleMethod {
     }
 }
 
+impl MovingObstacleMethod {
+    /// The setting as written in a scenario or on a command line: `"1"` … `"4"` or `"auto"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::PassBehind => "1",
+            Self::Yield => "2",
+            Self::PassAhead => "3",
+            Self::TimeVarying => "4",
+            Self::Auto => "auto",
+        }
+    }
+}
+
 impl std::str::FromStr for MovingObstacleMethod {
     type Err = String;
     /// `1`, `2`, `3`, `4` or `auto`, as on a command line (`--method`).

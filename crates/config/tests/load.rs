@@ -55,6 +55,7 @@ fn moving_obstacle_method_parses_from_a_command_line_word() {
         ("auto", M::Auto),
     ] {
         assert_eq!(s.parse::<M>(), Ok(m), "{s}");
+        assert_eq!(m.as_str(), s);
     }
     for s in ["0", "5", "Auto", "", "two"] {
         let e = s.parse::<M>().unwrap_err();

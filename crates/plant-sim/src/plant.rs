@@ -119,8 +119,7 @@ pub struct Plant {
     last_good: Inputs,
     stopping: bool,
     stop_vref: f64,
-    min_clearance: f64,
-    /// The same, split by obstacle kind: `[static, moving]` [m].
+    /// Smallest footprint clearance so far by obstacle kind, `[static, moving]` [m].
     min_clearance_kind: [f64; 2],
     path_length: f64,
     collisions: u32,
@@ -220,7 +219,6 @@ impl Plant {
             },
             stopping: false,
             stop_vref: 0.0,
-            min_clearance: f64::INFINITY,
             min_clearance_kind: [f64::INFINITY; 2],
             path_length: 0.0,
             collisions: 0,
@@ -358,7 +356,6 @@ impl Plant {
             let d = self
                 .footprint
                 .circle_clearance(s.x, s.y, s.psi, o.x, o.y, o.radius);
-            self.min_clearance = self.min_clearance.min(d);
             let k = usize::from(self.world.is_moving(i));
             self.min_clearance_kind[k] = self.min_clearance_kind[k].min(d);
             let hit = d < 0.0;
@@ -392,7 +389,7 @@ impl Plant {
         truth.header = Header::new(Source::PlantSim, self.tick, self.t_ns);
         truth.tick = self.tick;
         truth.truck = self.state;
-        truth.min_clearance_m = self.min_clearance;
+        truth.min_clearance_m = self.min_clearance_m();
         truth.min_clearance_static_m = self.min_clearance_kind[0];
         truth.min_clearance_moving_m = self.min_clearance_kind[1];
         truth.path_length_m = self.path_length;
@@ -448,7 +445,7 @@ impl Plant {
 
     /// Smallest footprint clearance so far, over every sub-step [m].
     pub fn min_clearance_m(&self) -> f64 {
-        self.min_clearance
+        self.min_clearance_kind[0].min(self.min_clearance_kind[1])
     }
 
     /// Smallest footprint clearance so far to a static obstacle, over every sub-step [m]

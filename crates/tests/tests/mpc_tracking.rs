@@ -19,9 +19,10 @@
 //! (session 5: 0.012 against 0.075 m on average, per seed 0.06–0.43).
 use tests::*;
 
-/// `two_obstacles` with `[controller] kind = KIND`, seed `seed` and `extra` appended.
-fn run(kind: &str, seed: u64, extra: &str) -> serde_json::Value {
-    let out = out_dir(&format!("tracking-{kind}-{seed}-{}", extra.len()));
+/// `two_obstacles` with `[controller] kind = KIND`, seed `seed` and `extra` appended; `label`
+/// names the variant in the output folder.
+fn run(kind: &str, seed: u64, label: &str, extra: &str) -> serde_json::Value {
+    let out = out_dir(&format!("tracking-{label}-{kind}-{seed}"));
     std::fs::create_dir_all(&out).unwrap();
     let text = std::fs::read_to_string(scenario("two_obstacles")).unwrap();
     let line = text
@@ -52,8 +53,8 @@ fn mpc_tracks_two_obstacles_within_0_3_m_and_closer_than_pure_pursuit() {
             .unwrap_or_else(|| panic!("tracking.{k} in {r}"))
     };
     for seed in seeds {
-        let pp = run("pure_pursuit", seed, "");
-        let mpc = run("mpc", seed, "");
+        let pp = run("pure_pursuit", seed, "gps", "");
+        let mpc = run("mpc", seed, "gps", "");
         for r in [&pp, &mpc] {
             assert_eq!(r["outcome"], "goal_reached", "seed {seed}: {r}");
             assert_eq!(r["collisions"], 0, "seed {seed}");
@@ -112,8 +113,8 @@ fn with_an_rtk_gps_the_mpc_halves_pure_pursuits_true_deviation() {
     let rtk = "\n[sensors.gps]\nposition_std_m = 0.02\n";
     let (mut pp_sum, mut mpc_sum) = (0.0, 0.0);
     for seed in [13, 1, 2, 3, 4, 5] {
-        let pp = run("pure_pursuit", seed, rtk);
-        let mpc = run("mpc", seed, rtk);
+        let pp = run("pure_pursuit", seed, "rtk", rtk);
+        let mpc = run("mpc", seed, "rtk", rtk);
         for r in [&pp, &mpc] {
             assert_eq!(r["outcome"], "goal_reached", "seed {seed}: {r}");
             assert_eq!(r["collisions"], 0, "seed {seed}");

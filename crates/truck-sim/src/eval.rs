@@ -522,14 +522,7 @@ pub fn build_report(
             max_brake_demand_mps2: rec.max_brake_demand,
             max_lateral_accel_mps2: rec.max_lateral_accel,
             method_ticks: rec.method_ticks,
-            moving_obstacle_method: match p.controller.moving_obstacle_method {
-                config::MovingObstacleMethod::PassBehind => "1",
-                config::MovingObstacleMethod::Yield => "2",
-                config::MovingObstacleMethod::PassAhead => "3",
-                config::MovingObstacleMethod::TimeVarying => "4",
-                config::MovingObstacleMethod::Auto => "auto",
-            }
-            .into(),
+            moving_obstacle_method: p.controller.moving_obstacle_method.as_str().into(),
             qp_solve_us: Percentiles {
                 p50: percentile(&rec.qp_solve_ns, 0.5) as f64 / 1000.0,
                 p99: percentile(&rec.qp_solve_ns, 0.99) as f64 / 1000.0,
