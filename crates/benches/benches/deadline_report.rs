@@ -5,7 +5,12 @@
 //! every QP solve. Prints p50 / p99 / p99.9 / max against the control period. The replay is
 //! repeated (`DEADLINE_PASSES`, default 3) and the per-tick best over the passes is printed
 //! as well: on a shared machine that line shows the cost of the code, the first pass the cost
-//! with whatever else runs.
+//! with whatever else runs. One line per scenario gives its own first-pass percentiles, so
+//! the load case of the issue (busy_road: 10 static and 3 moving obstacles) can be read apart
+//! from the pooled figures.
+//!
+//! `DEADLINE_METHOD=1|2|3|4|auto` replays every scenario under that moving-obstacle method
+//! instead of its own (`[controller] moving_obstacle_method`), for the worst case of a method.
 //!
 //! `cargo bench -p benches --bench deadline_report`
 use controller::planner::HighLevelPlanner;
@@ -34,12 +39,15 @@ struct Recording {
     answers: Vec<(u64, Box<PathMsg>)>,
 }
 
-fn record(name: &str) -> Recording {
+fn record(name: &str, method: Option<config::MovingObstacleMethod>) -> Recording {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../config/scenarios")
         .join(format!("{name}.toml"));
     let mut loaded = config::load_scenario(&path).expect("scenario");
     loaded.params.planner.time_budget_ms = 1e7; // deterministic, as in lockstep runs
+    if let Some(m) = method {
+        loaded.params.controller.moving_obstacle_method = m;
+    }
     let mut plant = Plant::new(&loaded.scenario, &loaded.params).expect("plant");
     let mut core = ControllerCore::new(&loaded, true).expect("controller");
     let mut planner = HighLevelPlanner::new(&loaded.params, &loaded.scenario.map).expect("planner");
@@ -104,10 +112,17 @@ fn main() {
     let mut solves: Vec<u64> = Vec::new();
     let mut best_ticks: Vec<u64> = Vec::new();
     let mut best_solves: Vec<u64> = Vec::new();
+    let method = std::env::var("DEADLINE_METHOD").ok().map(|v| {
+        v.parse::<config::MovingObstacleMethod>()
+            .unwrap_or_else(|e| panic!("DEADLINE_METHOD={v}: {e}"))
+    });
+    if let Some(m) = method {
+        println!("every scenario under moving-obstacle method {}", m.as_str());
+    }
     let mut period_us = 0.0;
     let mut misses = 0usize;
     for name in SCENARIOS {
-        let rec = record(name);
+        let rec = record(name, method);
         let period = rec.loaded.params.controller.period_ns();
         period_us = period as f64 / 1000.0;
         let (t0_len, s0_len) = (ticks.len(), solves.len());
@@ -146,9 +161,12 @@ fn main() {
             }
         }
         println!(
-            "{name}: {} ticks replayed ({passes} passes), {} plan answers",
+            "{name}: {} ticks replayed ({passes} passes), {} plan answers; first pass: tick {}; \
+             QP {}",
             ticks.len() - t0_len,
-            rec.answers.len()
+            rec.answers.len(),
+            line(&mut ticks[t0_len..].to_vec()),
+            line(&mut solves[s0_len..].to_vec())
         );
     }
     let n = ticks.len();
