@@ -378,6 +378,12 @@ pub struct LowLevelMpc {
     slots: [TrackSlot; MAX_TRACKS],
     static_sel: [(f64, f64, f64); MAX_QP_STATIC],
     n_static: usize,
+    /// The selected static obstacles that get rows in the QP being built (and a slack each):
+    /// those within `activation_m` of the plan at some step ([`Self::select_qp_static`]).
+    qp_static: [(f64, f64, f64); MAX_QP_STATIC],
+    n_qp_static: usize,
+    /// Obstacle slacks that some row of the QP being built refers to.
+    slack_used: [bool; MAX_SLACKS],
     moving_sel: [usize; MAX_QP_MOVING],
     n_moving: usize,
     row_overflow: u32,
@@ -505,6 +511,9 @@ impl LowLevelMpc {
             slots: [TrackSlot::default(); MAX_TRACKS],
             static_sel: [(0.0, 0.0, 0.0); MAX_QP_STATIC],
             n_static: 0,
+            qp_static: [(0.0, 0.0, 0.0); MAX_QP_STATIC],
+            n_qp_static: 0,
+            slack_used: [false; MAX_SLACKS],
             moving_sel: [0; MAX_QP_MOVING],
             n_moving: 0,
             row_overflow: 0,
@@ -672,7 +681,7 @@ impl LowLevelMpc {
         if ok {
             for j in 0..self.n_moving {
                 let si = self.moving_sel[j];
-                let s = self.sol[1 + self.n_static + j];
+                let s = self.sol[1 + self.n_qp_static + j];
                 let slot = &mut self.slots[si];
                 if s > METHOD_SLACK_TOL && input.time_s >= slot.reselect_after_s {
                     slot.pending = true;
@@ -716,7 +725,7 @@ impl LowLevelMpc {
     }
 
     fn ns(&self) -> usize {
-        1 + self.n_static + self.n_moving
+        1 + self.n_qp_static + self.n_moving
     }
 
     fn max_obstacle_slack(&self) -> f64 {
@@ -963,6 +972,31 @@ impl LowLevelMpc {
             }
             dist[pos] = d;
             self.static_sel[pos] = (o.x, o.y, o.radius + inflate);
+        }
+    }
+
+    /// The selected static obstacles that [`Self::push_obstacle_hyperplane`] gives a row at
+    /// some step (a covering circle at the linearisation point within `activation_m` of the
+    /// obstacle's inflated circle). The others get neither rows nor a slack variable: on
+    /// busy_road 10 obstacles are selected and 1–3 are near the plan, and each unused slack cost
+    /// a variable in every factorisation and one active-set change (its bound `s ≥ 0`) in every
+    /// solve. The QP's optimum is the same (such a slack is 0 at the optimum).
+    fn select_qp_static(&mut self) {
+        self.n_qp_static = 0;
+        for o in 0..self.n_static {
+            let (ox, oy, r) = self.static_sel[o];
+            let reach = r + self.p.activation_m;
+            let reach2 = reach * reach;
+            let near = (1..=self.n).any(|k| {
+                (0..self.n_circles).any(|c| {
+                    let p = self.circle_at_lin(k, c);
+                    (p.0 - ox).powi(2) + (p.1 - oy).powi(2) <= reach2
+                })
+            });
+            if near {
+                self.qp_static[self.n_qp_static] = self.static_sel[o];
+                self.n_qp_static += 1;
+            }
         }
     }
 
@@ -1327,6 +1361,7 @@ impl LowLevelMpc {
 
     fn build_qp(&mut self, x0: &State) {
         self.select_moving();
+        self.select_qp_static();
         let n = self.n;
         let nb = self.nb;
         let ns = self.ns();
@@ -1334,6 +1369,7 @@ impl LowLevelMpc {
         let cn = self.qp.cap_n();
         self.qp.reset(nz);
         self.row_overflow = 0;
+        self.slack_used = [false; MAX_SLACKS];
 
         // Condensing: x_k = G_k z + c_k.
         for i in 0..NX {
@@ -1597,9 +1633,9 @@ impl LowLevelMpc {
             }
         }
         // Static obstacles: (4.9)–(4.14) at every step from the linearisation point.
-        let static_sel = self.static_sel;
-        let n_static = self.n_static;
-        for (o, &(ox, oy, r)) in static_sel.iter().enumerate().take(n_static) {
+        let qp_static = self.qp_static;
+        let n_static = self.n_qp_static;
+        for (o, &(ox, oy, r)) in qp_static.iter().enumerate().take(n_static) {
             for k in 1..=n {
                 self.push_obstacle_hyperplane(k, 1 + o, ox, oy, r, None);
             }
@@ -1651,6 +1687,15 @@ impl LowLevelMpc {
                         self.push_obstacle_hyperplane(k, slack, ox, oy, slot.radius, oh)
                     }
                 }
+            }
+        }
+        // A moving obstacle's slack that no row refers to (every plane farther than
+        // `activation_m`) is 0 at the optimum whatever its cost; without its linear weight the
+        // unconstrained minimum is s = 0 instead of −slack_linear / (2 slack_quadratic), and the
+        // solver needs no active-set change for its bound `s ≥ 0`. The optimum is the same.
+        for i in 1..ns {
+            if !self.slack_used[i] {
+                self.qp.g[i] -= self.p.slack_linear;
             }
         }
     }
@@ -1802,12 +1847,13 @@ impl LowLevelMpc {
         let row = self.qp.row_mut(r);
         row[ns..hi].copy_from_slice(&self.qbuf[ns..hi]);
         row[slack] = -1.0;
+        self.slack_used[slack] = true;
         // Keyed by obstacle (static position in the selection, or moving position after all
         // static ones) and step, so the hint follows the obstacle when rows before it change.
-        let obstacle = if slack <= self.n_static {
+        let obstacle = if slack <= self.n_qp_static {
             slack - 1
         } else {
-            MAX_QP_STATIC + slack - 1 - self.n_static
+            MAX_QP_STATIC + slack - 1 - self.n_qp_static
         };
         self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
     }
