@@ -1862,7 +1862,7 @@ impl LowLevelMpc {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ipc_types::{MotionModel, PathPoint, MAX_PATH_POINTS};
+    use ipc_types::{MapObstacle, MotionModel, PathPoint, MAX_PATH_POINTS};
 
     fn mpc(method: &str) -> LowLevelMpc {
         let text = format!(
@@ -1965,5 +1965,45 @@ mod tests {
             }
         }
         assert!(two > 0, "no tick evaluated a candidate method");
+    }
+
+    #[test]
+    fn selected_obstacles_far_from_the_plan_add_no_variable_and_change_nothing() {
+        // One obstacle beside the lane, within activation_m of the plan, and six within
+        // obstacle_range_m of the truck but 25 m to the side: the six are selected, get no
+        // row and (now) no slack, and the commands are those of the map without them.
+        let mut near = MapSnapshot::default();
+        near.obstacles[0] = MapObstacle {
+            x: 25.0,
+            y: 3.5,
+            radius: 1.0,
+            ..Default::default()
+        };
+        near.count = 1;
+        let mut crowded = near;
+        for i in 0..6 {
+            crowded.obstacles[1 + i] = MapObstacle {
+                x: 20.0 + 8.0 * i as f64,
+                y: if i % 2 == 0 { 25.0 } else { -25.0 },
+                radius: 1.0,
+                ..Default::default()
+            };
+        }
+        crowded.count = 7;
+        let path = lane(0.0);
+        let tracks = TrackList::default();
+        let (mut a, mut b) = (mpc("\"auto\""), mpc("\"auto\""));
+        let (mut oa, mut ob) = (MpcOutput::default(), MpcOutput::default());
+        for tick in 0..50u64 {
+            let x = 6.0 * tick as f64 * 0.02;
+            a.step(&input(x, 0.0, 6.0, &path, &near, &tracks, tick), &mut oa);
+            b.step(&input(x, 0.0, 6.0, &path, &crowded, &tracks, tick), &mut ob);
+            assert_eq!(oa.status, MpcStatus::Solved, "tick {tick}");
+            assert_eq!(b.n_static, 7, "tick {tick}: all seven are selected");
+            // State-limit slack, the near obstacle's slack, 8 blocks of 3 inputs.
+            assert_eq!((oa.qp_vars, ob.qp_vars), (26, 26), "tick {tick}");
+            assert_eq!(oa.qp_rows, ob.qp_rows, "tick {tick}");
+            assert_eq!(oa.actuation, ob.actuation, "tick {tick}");
+        }
     }
 }
