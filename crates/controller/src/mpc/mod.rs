@@ -1689,10 +1689,11 @@ impl LowLevelMpc {
                 }
             }
         }
-        // A moving obstacle's slack that no row refers to (every plane farther than
-        // `activation_m`) is 0 at the optimum whatever its cost; without its linear weight the
-        // unconstrained minimum is s = 0 instead of −slack_linear / (2 slack_quadratic), and the
-        // solver needs no active-set change for its bound `s ≥ 0`. The optimum is the same.
+        // An obstacle slack that no row refers to (a moving obstacle whose every plane lies
+        // farther than `activation_m`; a static obstacle without rows has no slack at all, see
+        // `select_qp_static`) is 0 at the optimum whatever its cost; without its linear weight
+        // the unconstrained minimum is s = 0 instead of −slack_linear / (2 slack_quadratic),
+        // and the solver needs no active-set change for its bound `s ≥ 0`. Same optimum.
         for i in 1..ns {
             if !self.slack_used[i] {
                 self.qp.g[i] -= self.p.slack_linear;
@@ -1848,8 +1849,8 @@ impl LowLevelMpc {
         row[ns..hi].copy_from_slice(&self.qbuf[ns..hi]);
         row[slack] = -1.0;
         self.slack_used[slack] = true;
-        // Keyed by obstacle (static position in the selection, or moving position after all
-        // static ones) and step, so the hint follows the obstacle when rows before it change.
+        // Keyed by obstacle (static position among those with rows, or moving position after
+        // all static ones) and step, so the hint follows the obstacle when rows before it change.
         let obstacle = if slack <= self.n_qp_static {
             slack - 1
         } else {
