@@ -258,6 +258,8 @@ pub struct ActiveSetSolver {
     saved_hint_len: usize,
     q: usize,
     r_norm: f64,
+    /// Objective at `x` when [`Self::polish`] computed it (saves [`Self::finish`] an `n²` pass).
+    objective_at_x: Option<f64>,
     /// Feasibility tolerance on `aᵢ·z − bᵢ`, relative to `1 + |bᵢ|`.
     pub feas_tol: f64,
 }
@@ -292,6 +294,7 @@ impl ActiveSetSolver {
             saved_hint_len: 0,
             q: 0,
             r_norm: 1.0,
+            objective_at_x: None,
             feas_tol: 1e-9,
         }
     }
@@ -354,6 +357,7 @@ impl ActiveSetSolver {
         self.hint_len = 0;
         self.q = 0;
         self.r_norm = 1.0;
+        self.objective_at_x = None;
 
         // Cholesky H = L Lᵀ (lower, row-major: every inner product runs along two rows).
         for i in 0..n {
@@ -631,8 +635,12 @@ impl ActiveSetSolver {
                 return;
             }
         }
-        if qp.objective(&self.z) <= qp.objective(&self.x) + 1e-12 * qp.objective(&self.x).abs() {
+        let (fz, fx) = (qp.objective(&self.z), qp.objective(&self.x));
+        if fz <= fx + 1e-12 * fx.abs() {
             self.x[..n].copy_from_slice(&self.z[..n]);
+            self.objective_at_x = Some(fz);
+        } else {
+            self.objective_at_x = Some(fx);
         }
     }
 
@@ -641,7 +649,10 @@ impl ActiveSetSolver {
         for k in 0..self.hint_len {
             self.hint[k] = qp.key[self.active[k]];
         }
-        let objective = qp.objective(&self.x);
+        let objective = self
+            .objective_at_x
+            .take()
+            .unwrap_or_else(|| qp.objective(&self.x));
         let status = if status == QpStatus::Optimal
             && (!objective.is_finite() || self.x[..qp.n].iter().any(|v| !v.is_finite()))
         {
