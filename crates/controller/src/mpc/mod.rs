@@ -1591,23 +1591,29 @@ impl LowLevelMpc {
                 &[(cu + iu::VREF, -m.k_p)],
                 m.max_engine_brake + pt0,
             );
-            // Steering rate (2.10): |c_d − c| ≤ T_steer ċ_max.
-            self.push_state_row(
-                k,
-                4,
-                hi,
-                &[(ix::C, -kappa)],
-                &[(cu + iu::CD, kappa)],
-                1.0 + kappa * ck[ix::C],
-            );
-            self.push_state_row(
-                k,
-                5,
-                hi,
-                &[(ix::C, kappa)],
-                &[(cu + iu::CD, -kappa)],
-                1.0 - kappa * ck[ix::C],
-            );
+            // Steering rate (2.10): |c_d − c| ≤ T_steer ċ_max. Only at the first step of each
+            // block: c_d is constant over the block and the model's steering is linear,
+            // `c_{k+1} − c_d = (c_k − c_d) / (1 + h / T_steer)` (backward Euler, exact in the
+            // condensed QP), so |c_d − c| shrinks step by step and the later rows of a block are
+            // implied by its first (64 of the 80 rows with 8 blocks over 40 steps).
+            if k - 1 == self.block_start[self.block_of[k - 1]] {
+                self.push_state_row(
+                    k,
+                    4,
+                    hi,
+                    &[(ix::C, -kappa)],
+                    &[(cu + iu::CD, kappa)],
+                    1.0 + kappa * ck[ix::C],
+                );
+                self.push_state_row(
+                    k,
+                    5,
+                    hi,
+                    &[(ix::C, kappa)],
+                    &[(cu + iu::CD, -kappa)],
+                    1.0 - kappa * ck[ix::C],
+                );
+            }
             // Lateral acceleration v² c ≤ a_lat, with v at the linearisation point: |c| ≤ a / v̄²,
             // only where that is tighter than the curvature limit.
             let vb = self.xbar[k][ix::V].abs();
