@@ -2013,4 +2013,50 @@ mod tests {
             assert_eq!(oa.actuation, ob.actuation, "tick {tick}");
         }
     }
+
+    #[test]
+    fn steering_rate_holds_at_every_step_with_rows_only_at_block_starts() {
+        // A 3.5 m lane change at 6 m/s asks for the steering rate's limit. The QP has the
+        // steering-rate rows only at the first step of each block; the solution must keep
+        // |c_d − c_k| ≤ T_steer ċ_max (+ the state slack) at every step all the same.
+        let mut m = mpc("\"auto\"");
+        let path = lane(3.5);
+        let (map, tracks) = (MapSnapshot::default(), TrackList::default());
+        let mut out = MpcOutput::default();
+        let mdl = m.model;
+        let cap = mdl.t_steer * mdl.max_curvature_rate;
+        let mut tightest: f64 = 0.0;
+        let mut est_c = 0.0;
+        for tick in 0..100u64 {
+            let mut inp = input(
+                6.0 * tick as f64 * 0.02,
+                0.0,
+                6.0,
+                &path,
+                &map,
+                &tracks,
+                tick,
+            );
+            inp.estimate.curvature = est_c;
+            m.step(&inp, &mut out);
+            assert_eq!(out.status, MpcStatus::Solved, "tick {tick}");
+            let s0 = m.sol[0];
+            let mut c = est_c.clamp(-mdl.max_curvature, mdl.max_curvature);
+            let r = m.h / mdl.t_steer;
+            for k in 1..=m.n {
+                let cd = m.sol_input(m.block_of[k - 1])[iu::CD];
+                c = (c + r * cd) / (1.0 + r);
+                let used = (cd - c).abs() / cap;
+                assert!(used <= 1.0 + s0 + 1e-7, "tick {tick} step {k}: {used}");
+                tightest = tightest.max(used);
+            }
+            // The truck follows its own curvature demand with the steering lag.
+            let cd0 = out.actuation.curvature_demand_1pm;
+            est_c += (cd0 - est_c) * (0.02 / mdl.t_steer);
+        }
+        assert!(
+            tightest > 0.9,
+            "the lane change never came near the limit: {tightest}"
+        );
+    }
 }
