@@ -360,6 +360,8 @@ pub struct LowLevelMpc {
     d_vecs: Vec<State>,
     xbar: Vec<State>,
     xbar_sc: Vec<(f64, f64)>,
+    /// `(sin, cos)` of every reference heading, set with the reference.
+    refs_sc: Vec<(f64, f64)>,
     ubar: Vec<Input>,
     gmat: Vec<f64>,
     cvec: Vec<State>,
@@ -493,6 +495,7 @@ impl LowLevelMpc {
             d_vecs: vec![State::zeros(); n],
             xbar: vec![State::zeros(); n + 1],
             xbar_sc: vec![(0.0, 1.0); n + 1],
+            refs_sc: vec![(0.0, 1.0); n + 1],
             ubar: vec![Input::zeros(); n],
             gmat: vec![0.0; (n + 1) * NX * cap_n],
             cvec: vec![State::zeros(); n + 1],
@@ -886,6 +889,7 @@ impl LowLevelMpc {
             r.heading = prev_psi + wrap_angle(r.heading - prev_psi);
             prev_psi = r.heading;
             self.refs[k] = r;
+            self.refs_sc[k] = r.heading.sin_cos();
         }
         near.lateral
     }
@@ -1007,9 +1011,8 @@ impl LowLevelMpc {
         for &(ox, oy, r) in &self.static_sel[..self.n_static] {
             let reach2 = (r + self.p.avoid_buffer_m).powi(2);
             for k in 0..=self.n {
-                let rk = &self.refs[k];
                 for i in 0..nc {
-                    let (cx, cy) = self.circle_at_ref(rk, i);
+                    let (cx, cy) = self.circle_at_ref(k, i);
                     if (cx - ox).powi(2) + (cy - oy).powi(2) < reach2 {
                         return true;
                     }
@@ -1027,9 +1030,12 @@ impl LowLevelMpc {
         (self.xbar[k][ix::X] + o * c, self.xbar[k][ix::Y] + o * s)
     }
 
+    /// Circle centre `i` at the reference point of step `k` (cached sin / cos: the method
+    /// selection's overlap test alone asks for 81 × 41 × 3 of them).
     #[inline]
-    fn circle_at_ref(&self, r: &RefPoint, i: usize) -> (f64, f64) {
-        let (s, c) = r.heading.sin_cos();
+    fn circle_at_ref(&self, k: usize, i: usize) -> (f64, f64) {
+        let (s, c) = self.refs_sc[k];
+        let r = &self.refs[k];
         let o = self.circle_off[i];
         (r.x + o * c, r.y + o * s)
     }
@@ -1085,7 +1091,7 @@ impl LowLevelMpc {
                 self.slots[si].pred[k] = po;
                 let mut d2 = f64::INFINITY;
                 for c in 0..self.n_circles {
-                    let pr = self.circle_at_ref(&self.refs[k], c);
+                    let pr = self.circle_at_ref(k, c);
                     let pp = self.circle_at_lin(k, c);
                     d2 = d2
                         .min((po.0 - pr.0).powi(2) + (po.1 - pr.1).powi(2))
@@ -1313,7 +1319,7 @@ impl LowLevelMpc {
             let po = predict(&slot.track, k as f64 * self.h);
             for j in 0..=self.n {
                 for c in 0..self.n_circles {
-                    let pr = self.circle_at_ref(&self.refs[j], c);
+                    let pr = self.circle_at_ref(j, c);
                     if (po.0 - pr.0).powi(2) + (po.1 - pr.1).powi(2) < r2 {
                         any = true;
                         if j as f64 * self.h + gap > k as f64 * self.h {
@@ -1433,7 +1439,7 @@ impl LowLevelMpc {
             let wf = if k == n { self.p.terminal_factor } else { 1.0 };
             let r = self.refs[k];
             let hi = ns + 3 * (self.block_of[k - 1] + 1);
-            let (sr, cr) = r.heading.sin_cos();
+            let (sr, cr) = self.refs_sc[k];
             let terms: [([f64; 4], f64, f64); 4] = [
                 // ([aX, aY, aV, aPSI], target, weight)
                 ([-sr, cr, 0.0, 0.0], -sr * r.x + cr * r.y, w_lat),
