@@ -567,7 +567,7 @@ fn handle_request_keeps_a_good_path_and_replans_when_the_map_cuts_it() {
     assert_eq!(rep.status, PathStatus::KeepCurrent);
     assert_eq!(answer.status, PathStatus::KeepCurrent);
     assert_eq!(answer.count, 0);
-    // The same request from a truck that stood in a controlled stop: always a new plan.
+    // The same request from a truck that has stood still away from the goal: always a new plan.
     req.reason = ipc_types::msg::ReplanReason::Stuck;
     let mut stuck = Box::<PathMsg>::default();
     let rep = planner.handle_request(&req, Some(&current), &mut stuck);

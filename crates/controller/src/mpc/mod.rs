@@ -991,12 +991,7 @@ impl LowLevelMpc {
             let (ox, oy, r) = self.static_sel[o];
             let reach = r + self.p.activation_m;
             let reach2 = reach * reach;
-            let near = (1..=self.n).any(|k| {
-                (0..self.n_circles).any(|c| {
-                    let p = self.circle_at_lin(k, c);
-                    (p.0 - ox).powi(2) + (p.1 - oy).powi(2) <= reach2
-                })
-            });
+            let near = (1..=self.n).any(|k| self.nearest_circle_at_lin(k, ox, oy).1 <= reach2);
             if near {
                 self.qp_static[self.n_qp_static] = self.static_sel[o];
                 self.n_qp_static += 1;
@@ -1020,6 +1015,23 @@ impl LowLevelMpc {
             }
         }
         false
+    }
+
+    /// The covering circle nearest to `(ox, oy)` at the linearisation point of step `k`, and
+    /// its squared distance: the reach test of [`Self::push_obstacle_hyperplane`] and
+    /// [`Self::select_qp_static`].
+    fn nearest_circle_at_lin(&self, k: usize, ox: f64, oy: f64) -> (usize, f64) {
+        let mut best = 0;
+        let mut best_d2 = f64::INFINITY;
+        for c in 0..self.n_circles {
+            let p = self.circle_at_lin(k, c);
+            let d2 = (p.0 - ox).powi(2) + (p.1 - oy).powi(2);
+            if d2 < best_d2 {
+                best_d2 = d2;
+                best = c;
+            }
+        }
+        (best, best_d2)
     }
 
     /// Circle centre `i` at the linearisation point of step `k` (cached sin / cos).
@@ -1777,16 +1789,7 @@ impl LowLevelMpc {
         r: f64,
         heading: Option<f64>,
     ) {
-        let mut best = 0;
-        let mut best_d2 = f64::INFINITY;
-        for c in 0..self.n_circles {
-            let p = self.circle_at_lin(k, c);
-            let d2 = (p.0 - ox).powi(2) + (p.1 - oy).powi(2);
-            if d2 < best_d2 {
-                best_d2 = d2;
-                best = c;
-            }
-        }
+        let (best, best_d2) = self.nearest_circle_at_lin(k, ox, oy);
         let reach = r + self.p.activation_m;
         if best_d2 > reach * reach {
             return;
