@@ -7,7 +7,11 @@
 //! as well: on a shared machine that line shows the cost of the code, the first pass the cost
 //! with whatever else runs. One line per scenario gives its own first-pass percentiles, so
 //! the load case of the issue (busy_road: 10 static and 3 moving obstacles) can be read apart
-//! from the pooled figures.
+//! from the pooled figures. The first pass is also split into stages: the estimator (EKF, map,
+//! tracker) on every tick, and the MPC's preparation (reference, linearisation, obstacle
+//! selection, track update), method selection (on the ticks that had one), QP build and QP
+//! solve on the ticks the MPC solved; the rest of a tick is the plan logic and the command
+//! limits.
 //!
 //! `DEADLINE_METHOD=1|2|3|4|auto` replays every scenario under that moving-obstacle method
 //! instead of its own (`[controller] moving_obstacle_method`), for the worst case of a method.
@@ -112,6 +116,12 @@ fn main() {
     let mut solves: Vec<u64> = Vec::new();
     let mut best_ticks: Vec<u64> = Vec::new();
     let mut best_solves: Vec<u64> = Vec::new();
+    // First pass, per stage: estimator (every tick), then the MPC's stages on the ticks it
+    // solved (method selection only on the ticks that had one).
+    let mut est_ns: Vec<u64> = Vec::new();
+    let mut prepare_ns: Vec<u64> = Vec::new();
+    let mut select_ns: Vec<u64> = Vec::new();
+    let mut build_ns: Vec<u64> = Vec::new();
     let method = std::env::var("DEADLINE_METHOD").ok().map(|v| {
         v.parse::<config::MovingObstacleMethod>()
             .unwrap_or_else(|e| panic!("DEADLINE_METHOD={v}: {e}"))
@@ -138,6 +148,7 @@ fn main() {
                 if pass == 0 {
                     ticks.push(dt);
                     best_ticks.push(dt);
+                    est_ns.push(core.estimator_ns());
                     if dt > period {
                         misses += 1;
                     }
@@ -145,10 +156,15 @@ fn main() {
                     best_ticks[ti] = best_ticks[ti].min(dt);
                 }
                 ti += 1;
-                if let Some(m) = core.mpc_output() {
+                if let Some(m) = core.mpc_output().filter(|m| m.solves > 0) {
                     if pass == 0 {
                         solves.push(m.solve_ns);
                         best_solves.push(m.solve_ns);
+                        prepare_ns.push(m.prepare_ns);
+                        build_ns.push(m.build_ns);
+                        if m.select_ns > 0 {
+                            select_ns.push(m.select_ns);
+                        }
                     } else if si < best_solves.len() {
                         best_solves[si] = best_solves[si].min(m.solve_ns);
                     }
@@ -178,6 +194,24 @@ fn main() {
         "  full controller tick: {}; ticks over the period: {misses}",
         line(&mut ticks)
     );
+    let solved = solves.len();
+    println!(
+        "  QP solve:             {} ({solved} solved ticks)",
+        line(&mut solves)
+    );
+    println!("  stages of the first pass:");
+    println!("  estimator:            {}", line(&mut est_ns));
+    println!("  MPC preparation:      {}", line(&mut prepare_ns));
+    if select_ns.is_empty() {
+        println!("  method selection:     no tick had one");
+    } else {
+        let n = select_ns.len();
+        println!(
+            "  method selection:     {} ({n} ticks)",
+            line(&mut select_ns)
+        );
+    }
+    println!("  QP build:             {}", line(&mut build_ns));
     println!("  QP solve:             {}", line(&mut solves));
     if passes > 1 {
         println!("  per-tick best of {passes} passes:");

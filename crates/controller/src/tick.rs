@@ -100,6 +100,8 @@ pub struct ControllerCore {
     stuck_ticks: u64,
     /// `replan.stuck_s` in ticks.
     stuck_limit_ticks: u64,
+    /// Wall time of the last tick's estimator step [ns] (diagnostic, not deterministic).
+    estimator_ns: u64,
 }
 
 impl ControllerCore {
@@ -159,6 +161,7 @@ impl ControllerCore {
             stuck_limit_ticks: (params.controller.replan.stuck_s * rate).round() as u64,
             mpc_engaged: false,
             mpc_methods: 0,
+            estimator_ns: 0,
             params,
         })
     }
@@ -202,9 +205,20 @@ impl ControllerCore {
         &self.path
     }
 
-    /// The MPC's last output (QP build and solve wall times among it), when the MPC drives.
+    /// The MPC's output of the last tick (stage and QP wall times among it), when the MPC drove
+    /// that tick; `None` with pure pursuit and on ticks holding for a path, so that a consumer
+    /// of the timings never counts a stale tick twice.
     pub fn mpc_output(&self) -> Option<&MpcOutput> {
-        self.mpc.as_ref().map(|(_, o)| &**o)
+        self.mpc
+            .as_ref()
+            .filter(|_| self.mpc_engaged)
+            .map(|(_, o)| &**o)
+    }
+
+    /// Wall time of the last tick's estimator step (EKF, map, tracker) [ns]; a diagnostic for
+    /// the deadline report, not part of the deterministic output.
+    pub fn estimator_ns(&self) -> u64 {
+        self.estimator_ns
     }
 
     /// One control tick on `frame`.
@@ -212,7 +226,9 @@ impl ControllerCore {
         let tick = frame.tick;
         let t_ns = frame.header.sim_time_ns;
         self.apply_pending(tick);
+        let t0 = std::time::Instant::now();
         self.estimator.step(frame, &mut self.est);
+        self.estimator_ns = t0.elapsed().as_nanos() as u64;
 
         // Algorithm 3, controller side: when to ask for a plan.
         out.request_ready = false;

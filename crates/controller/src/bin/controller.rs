@@ -200,10 +200,13 @@ fn run(args: &Args) -> Result<(), String> {
         t.deadline_misses = deadline_misses;
         t.allocations_after_init = alloc_count::allocations() - allocs_at_init;
         t.samples_published = published;
-        if let Some(m) = core.mpc_output() {
-            t.qp_build_ns = m.build_ns;
-            t.qp_solve_ns = m.solve_ns;
-        }
+        // 0 on ticks without a solve (pure pursuit, holding for a path, a stop before the QP):
+        // the report counts only solved ticks.
+        let (build, solve) = core
+            .mpc_output()
+            .map_or((0, 0), |m| (m.build_ns, m.solve_ns));
+        t.qp_build_ns = build;
+        t.qp_solve_ns = solve;
         if alloc_trace {
             eprintln!(
                 "tick {} allocs {} published {}",

@@ -228,6 +228,12 @@ pub struct MpcOutput {
     pub qp_rows: u32,
     /// Obstacle rows that did not fit (counted, not a panic).
     pub row_overflow: u32,
+    /// Wall time of this tick's preparation [ns]: reference, linearisation, static obstacle
+    /// selection and track update (diagnostic, not deterministic).
+    pub prepare_ns: u64,
+    /// Wall time of this tick's method selection (4.3.6) [ns], 0 on ticks without one
+    /// (diagnostic, not deterministic).
+    pub select_ns: u64,
     /// Wall time of the final QP build this tick [ns] (diagnostic, not deterministic).
     pub build_ns: u64,
     /// Wall time of the final QP solve this tick [ns] (diagnostic, not deterministic).
@@ -253,6 +259,8 @@ impl Default for MpcOutput {
             qp_vars: 0,
             qp_rows: 0,
             row_overflow: 0,
+            prepare_ns: 0,
+            select_ns: 0,
             build_ns: 0,
             solve_ns: 0,
         }
@@ -612,6 +620,10 @@ impl LowLevelMpc {
         out.lateral_error_m = 0.0;
         out.qp_vars = 0;
         out.qp_rows = 0;
+        out.prepare_ns = 0;
+        out.select_ns = 0;
+        out.build_ns = 0;
+        out.solve_ns = 0;
         self.row_overflow = 0;
         out.actuation.tick = input.tick;
 
@@ -645,14 +657,18 @@ impl LowLevelMpc {
             self.a_b,
         ]);
 
+        let tp = std::time::Instant::now();
         out.lateral_error_m = self.build_reference(input.path, &x0);
         self.linearise(&x0, input.time_s);
         self.select_static(input.map, &x0);
         self.update_tracks(input, &x0);
+        let ts = std::time::Instant::now();
+        out.prepare_ns = (ts - tp).as_nanos() as u64;
 
         // Method selection for tracks that just became a conflict (4.3.6).
         if let Some(si) = (0..MAX_TRACKS).find(|&i| self.slots[i].used && self.slots[i].pending) {
             self.select_method(si, &x0, out);
+            out.select_ns = (ts.elapsed().as_nanos() as u64).max(1);
         }
 
         let t0 = std::time::Instant::now();
