@@ -698,8 +698,15 @@ pub struct ControllerTiming {
     pub samples_published: u64,
     /// Wall time of the MPC's QP build this tick [ns] (0 with the baseline controller).
     pub qp_build_ns: u64,
-    /// Wall time of the MPC's QP solve this tick [ns].
+    /// Wall time of the MPC's QP solve this tick [ns] (0 on ticks without a solve).
     pub qp_solve_ns: u64,
+    /// Wall time of this tick's estimator step (EKF, map, tracker) [ns].
+    pub estimator_ns: u64,
+    /// Wall time of the MPC's preparation this tick (reference, linearisation, obstacle
+    /// selection, track update) [ns] (0 on ticks without a solve).
+    pub mpc_prepare_ns: u64,
+    /// Wall time of the MPC's method selection this tick (4.3.6) [ns] (0 on ticks without one).
+    pub mpc_select_ns: u64,
 }
 
 /// Planner wall-clock diagnostics, one per answered request (not part of the deterministic log).

@@ -110,6 +110,22 @@ fn moving_obstacle_scenarios_reach_the_goal_with_the_margin() {
         if engaged.iter().sum::<u64>() == 0 {
             p.push("no method engaged".into());
         }
+        // A method engages only through a selection (4.3.6), which report.json times.
+        let c = &r["controller"];
+        if c["method_selection_ticks"].as_u64().unwrap_or(0) == 0 {
+            p.push("no method selection reported".into());
+        }
+        for k in [
+            "estimator_us",
+            "mpc_prepare_us",
+            "qp_build_us",
+            "qp_solve_us",
+            "method_selection_us",
+        ] {
+            if c[k]["p99"].as_f64().is_none() {
+                p.push(format!("controller.{k} missing"));
+            }
+        }
         if let Some(m) = method {
             if engaged[m - 1] == 0 {
                 p.push(format!("Method {m} never engaged"));

@@ -65,8 +65,16 @@ pub struct RunRecord {
     pub can_frames: u64,
     /// Largest lateral acceleration v² c of the true trajectory [m/s²].
     pub max_lateral_accel: f64,
-    /// MPC QP solve times [ns] (ticks where the MPC ran).
+    /// MPC QP solve times [ns] (ticks where the MPC solved).
     pub qp_solve_ns: Vec<u64>,
+    /// MPC QP build times [ns] (the same ticks).
+    pub qp_build_ns: Vec<u64>,
+    /// MPC preparation times [ns] (the same ticks).
+    pub mpc_prepare_ns: Vec<u64>,
+    /// MPC method selection times [ns] (ticks that had one).
+    pub mpc_select_ns: Vec<u64>,
+    /// Estimator step times [ns] (every tick).
+    pub estimator_ns: Vec<u64>,
     /// Ticks with each moving-obstacle method (1..4) engaged.
     pub method_ticks: [u64; 4],
 }
@@ -132,8 +140,14 @@ impl RunRecord {
     /// Takes one controller timing message.
     pub fn on_timing(&mut self, t: &ControllerTiming) {
         self.step_ns.push(t.step_ns);
+        self.estimator_ns.push(t.estimator_ns);
         if t.qp_solve_ns > 0 {
             self.qp_solve_ns.push(t.qp_solve_ns);
+            self.qp_build_ns.push(t.qp_build_ns);
+            self.mpc_prepare_ns.push(t.mpc_prepare_ns);
+        }
+        if t.mpc_select_ns > 0 {
+            self.mpc_select_ns.push(t.mpc_select_ns);
         }
         self.last_timing = Some(*t);
     }
@@ -224,6 +238,22 @@ pub struct Percentiles {
     pub max: f64,
 }
 
+impl Percentiles {
+    /// p50, p99 and max of `v` [ns] in µs (zeros when empty).
+    fn of_ns(v: &[u64]) -> Self {
+        Self {
+            p50: percentile(v, 0.5) as f64 / 1000.0,
+            p99: percentile(v, 0.99) as f64 / 1000.0,
+            max: percentile(v, 1.0) as f64 / 1000.0,
+        }
+    }
+
+    /// `p50 / p99 / max` in µs, whole numbers.
+    fn text(&self) -> String {
+        format!("{:.0} / {:.0} / {:.0}", self.p50, self.p99, self.max)
+    }
+}
+
 /// Controller figures.
 #[derive(Debug, Serialize)]
 pub struct ControllerReport {
@@ -247,8 +277,20 @@ pub struct ControllerReport {
     pub max_brake_demand_mps2: f64,
     /// Largest lateral acceleration of the true trajectory, v² c [m/s²].
     pub max_lateral_accel_mps2: f64,
-    /// MPC QP solve wall time [µs] (zeros with the baseline controller).
+    /// MPC QP solve wall time [µs] over the ticks the MPC solved (zeros with the baseline
+    /// controller).
     pub qp_solve_us: Percentiles,
+    /// MPC QP build wall time [µs], the same ticks.
+    pub qp_build_us: Percentiles,
+    /// MPC preparation wall time [µs] (reference, linearisation, obstacle selection, track
+    /// update), the same ticks.
+    pub mpc_prepare_us: Percentiles,
+    /// MPC method selection wall time [µs] over the ticks that had one (4.3.6).
+    pub method_selection_us: Percentiles,
+    /// Ticks with a method selection.
+    pub method_selection_ticks: u64,
+    /// Estimator step wall time [µs] (EKF, map, tracker), every tick.
+    pub estimator_us: Percentiles,
     /// Ticks with each moving-obstacle method engaged, Methods 1, 2, 3, 4 (4.3.3).
     pub method_ticks: [u64; 4],
     /// The configured `moving_obstacle_method` (after `--method`): "1" … "4" or "auto".
@@ -523,11 +565,12 @@ pub fn build_report(
             max_lateral_accel_mps2: rec.max_lateral_accel,
             method_ticks: rec.method_ticks,
             moving_obstacle_method: p.controller.moving_obstacle_method.as_str().into(),
-            qp_solve_us: Percentiles {
-                p50: percentile(&rec.qp_solve_ns, 0.5) as f64 / 1000.0,
-                p99: percentile(&rec.qp_solve_ns, 0.99) as f64 / 1000.0,
-                max: percentile(&rec.qp_solve_ns, 1.0) as f64 / 1000.0,
-            },
+            qp_solve_us: Percentiles::of_ns(&rec.qp_solve_ns),
+            qp_build_us: Percentiles::of_ns(&rec.qp_build_ns),
+            mpc_prepare_us: Percentiles::of_ns(&rec.mpc_prepare_ns),
+            method_selection_us: Percentiles::of_ns(&rec.mpc_select_ns),
+            method_selection_ticks: rec.mpc_select_ns.len() as u64,
+            estimator_us: Percentiles::of_ns(&rec.estimator_ns),
         },
         planner: PlannerReport {
             replans: rec.answers[0].saturating_sub(1),
@@ -621,6 +664,31 @@ pub fn summary(r: &Report) -> String {
         r.controller.allocations_iceoryx2_loans,
         r.controller.allocations_other
     );
+    let c = &r.controller;
+    let mut stages = format!(
+        "  stages p50 / p99 / max [µs]: estimator {}",
+        c.estimator_us.text()
+    );
+    if r.controller_kind == "mpc" {
+        let _ = write!(
+            stages,
+            " | MPC preparation {} | QP build {} | QP solve {} | method selection ",
+            c.mpc_prepare_us.text(),
+            c.qp_build_us.text(),
+            c.qp_solve_us.text()
+        );
+        if c.method_selection_ticks == 0 {
+            stages.push_str("none");
+        } else {
+            let _ = write!(
+                stages,
+                "{} on {} ticks",
+                c.method_selection_us.text(),
+                c.method_selection_ticks
+            );
+        }
+    }
+    let _ = writeln!(s, "{stages}");
     let _ = writeln!(
         s,
         "  planner {} requests, {} replans: solve p50 {:.1} ms, max {:.1} ms",

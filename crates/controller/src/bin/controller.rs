@@ -202,11 +202,12 @@ fn run(args: &Args) -> Result<(), String> {
         t.samples_published = published;
         // 0 on ticks without a solve (pure pursuit, holding for a path, a stop before the QP):
         // the report counts only solved ticks.
-        let (build, solve) = core
-            .mpc_output()
-            .map_or((0, 0), |m| (m.build_ns, m.solve_ns));
-        t.qp_build_ns = build;
-        t.qp_solve_ns = solve;
+        let m = core.mpc_output();
+        t.qp_build_ns = m.map_or(0, |m| m.build_ns);
+        t.qp_solve_ns = m.map_or(0, |m| m.solve_ns);
+        t.mpc_prepare_ns = m.map_or(0, |m| m.prepare_ns);
+        t.mpc_select_ns = m.map_or(0, |m| m.select_ns);
+        t.estimator_ns = core.estimator_ns();
         if alloc_trace {
             eprintln!(
                 "tick {} allocs {} published {}",
