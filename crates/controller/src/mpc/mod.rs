@@ -1425,11 +1425,16 @@ impl LowLevelMpc {
             for i in 0..NX {
                 next[i * cn..i * cn + nz].fill(0.0);
             }
-            // next[i] = Σ_p A[i][p] cur[p] over the columns in use (row-wise, same sums).
+            // next[i] = Σ_p A[i][p] cur[p] over the columns in use (row-wise, same sums). A of
+            // (4.6)-(4.8) is about half zeros; skipping them leaves every sum bit-identical
+            // (the row starts at +0, so adding a ±0 product never changes it).
             for i in 0..NX {
                 let row = &mut next[i * cn + ns..i * cn + hi_prev];
                 for p in 0..NX {
                     let aip = a[(i, p)];
+                    if aip == 0.0 {
+                        continue;
+                    }
                     let src = &cur[p * cn + ns..p * cn + hi_prev];
                     for (v, &c) in row.iter_mut().zip(src) {
                         *v += aip * c;
