@@ -18,11 +18,12 @@ pub struct ConfigError {
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{}: {} = {}: {}",
-            self.file, self.field, self.value, self.allowed
-        )
+        // "-" marks a problem of the whole file (unreadable, not TOML) or of a whole table.
+        match (self.field.as_str(), self.value.as_str()) {
+            ("-", _) => write!(f, "{}: {}", self.file, self.allowed),
+            (field, "-") => write!(f, "{}: {}: {}", self.file, field, self.allowed),
+            (field, value) => write!(f, "{}: {} = {}: {}", self.file, field, value, self.allowed),
+        }
     }
 }
 
@@ -108,5 +109,30 @@ impl Issues {
         if !(lo..=hi).contains(&v) {
             self.push(field, v, format!("a whole number from {lo} to {hi}"));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ConfigError;
+
+    fn e(field: &str, value: &str) -> String {
+        ConfigError {
+            file: "s.toml".into(),
+            field: field.into(),
+            value: value.into(),
+            allowed: "what is allowed".into(),
+        }
+        .to_string()
+    }
+
+    #[test]
+    fn a_problem_reads_file_field_value_and_what_is_allowed_without_placeholders() {
+        assert_eq!(
+            e("map.x_max", "-1"),
+            "s.toml: map.x_max = -1: what is allowed"
+        );
+        assert_eq!(e("goal", "-"), "s.toml: goal: what is allowed");
+        assert_eq!(e("-", "-"), "s.toml: what is allowed");
     }
 }
