@@ -721,6 +721,12 @@ pub struct PlannerTiming {
     pub solve_ns: u64,
     /// The answer's status.
     pub status: PathStatus,
+    /// Of `solve_ns`: the hybrid A* search and warm start [ns] (0 for a kept path).
+    pub search_ns: u64,
+    /// Of `solve_ns`: building the SCP's QPs (linearisation and assembly) [ns].
+    pub scp_build_ns: u64,
+    /// Of `solve_ns`: clarabel's set-up and solves of the SCP's QPs [ns].
+    pub scp_qp_ns: u64,
 }
 
 // SAFETY: fieldless `repr(u32)` enums with the same layout in every process of this workspace;

@@ -57,6 +57,12 @@ pub struct RunRecord {
     pub last_timing: Option<ControllerTiming>,
     /// Planner solve times [ns].
     pub solve_ns: Vec<u64>,
+    /// Of those: search and warm start [ns].
+    pub search_ns: Vec<u64>,
+    /// Of those: SCP QP build [ns].
+    pub scp_build_ns: Vec<u64>,
+    /// Of those: clarabel [ns].
+    pub scp_qp_ns: Vec<u64>,
     /// Actuation commands seen.
     pub actuations: u64,
     /// Largest brake demand commanded [m/s²].
@@ -156,6 +162,9 @@ impl RunRecord {
     pub fn on_planner_timing(&mut self, t: &PlannerTiming) {
         if t.status == PathStatus::NewPath {
             self.solve_ns.push(t.solve_ns);
+            self.search_ns.push(t.search_ns);
+            self.scp_build_ns.push(t.scp_build_ns);
+            self.scp_qp_ns.push(t.scp_qp_ns);
         }
     }
 }
@@ -310,6 +319,12 @@ pub struct PlannerReport {
     pub no_path: u64,
     /// Solve times of new paths [ms].
     pub solve_ms: SolvePercentiles,
+    /// Of those: the hybrid A* search and warm start [ms].
+    pub search_ms: SolvePercentiles,
+    /// Of those: building the SCP's QPs [ms].
+    pub scp_build_ms: SolvePercentiles,
+    /// Of those: clarabel's set-up and solves [ms].
+    pub scp_qp_ms: SolvePercentiles,
 }
 
 /// Solve-time figures [ms].
@@ -319,6 +334,16 @@ pub struct SolvePercentiles {
     pub p50: f64,
     /// Largest.
     pub max: f64,
+}
+
+impl SolvePercentiles {
+    /// Median and largest of `v` [ns] in ms (zeros when empty).
+    fn of_ns(v: &[u64]) -> Self {
+        Self {
+            p50: percentile(v, 0.5) as f64 / 1e6,
+            max: percentile(v, 1.0) as f64 / 1e6,
+        }
+    }
 }
 
 /// Estimator figures, computed here from truth by `controller::estimator::eval`.
@@ -581,6 +606,9 @@ pub fn build_report(
                 p50: ms(0.5),
                 max: ms(1.0),
             },
+            search_ms: SolvePercentiles::of_ns(&rec.search_ns),
+            scp_build_ms: SolvePercentiles::of_ns(&rec.scp_build_ns),
+            scp_qp_ms: SolvePercentiles::of_ns(&rec.scp_qp_ns),
         },
         estimator: EstimatorReport {
             position_rmse_m: e.position_rmse_m,
@@ -691,8 +719,17 @@ pub fn summary(r: &Report) -> String {
     let _ = writeln!(s, "{stages}");
     let _ = writeln!(
         s,
-        "  planner {} requests, {} replans: solve p50 {:.1} ms, max {:.1} ms",
-        r.planner.requests, r.planner.replans, r.planner.solve_ms.p50, r.planner.solve_ms.max
+        "  planner {} requests, {} replans: solve p50 {:.1} ms, max {:.1} ms (of it at p50 / max: search {:.1} / {:.1}, SCP build {:.1} / {:.1}, clarabel {:.1} / {:.1} ms)",
+        r.planner.requests,
+        r.planner.replans,
+        r.planner.solve_ms.p50,
+        r.planner.solve_ms.max,
+        r.planner.search_ms.p50,
+        r.planner.search_ms.max,
+        r.planner.scp_build_ms.p50,
+        r.planner.scp_build_ms.max,
+        r.planner.scp_qp_ms.p50,
+        r.planner.scp_qp_ms.max
     );
     let _ = writeln!(
         s,

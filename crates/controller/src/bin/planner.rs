@@ -73,7 +73,7 @@ fn run(args: &Args) -> Result<(), String> {
         let t0 = process::monotonic_ns();
         *out = PathMsg::default();
         let cur = if have_current { Some(&*current) } else { None };
-        planner.handle_request(&req, cur, &mut out);
+        let rep = planner.handle_request(&req, cur, &mut out);
         if out.status == PathStatus::NewPath {
             *current = *out;
             have_current = true;
@@ -90,6 +90,9 @@ fn run(args: &Args) -> Result<(), String> {
                 request_id: req.request_id,
                 solve_ns,
                 status: out.status,
+                search_ns: rep.search_time.as_nanos() as u64,
+                scp_build_ns: rep.build_time.as_nanos() as u64,
+                scp_qp_ns: rep.qp_time.as_nanos() as u64,
             })
             .map_err(|_| "timing send failed")?;
         seq += 1;
