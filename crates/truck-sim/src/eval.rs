@@ -344,6 +344,11 @@ impl SolvePercentiles {
             max: percentile(v, 1.0) as f64 / 1e6,
         }
     }
+
+    /// `p50 / max` in ms, one decimal.
+    fn text(&self) -> String {
+        format!("{:.1} / {:.1}", self.p50, self.max)
+    }
 }
 
 /// Estimator figures, computed here from truth by `controller::estimator::eval`.
@@ -693,43 +698,42 @@ pub fn summary(r: &Report) -> String {
         r.controller.allocations_other
     );
     let c = &r.controller;
-    let mut stages = format!(
+    let _ = write!(
+        s,
         "  stages p50 / p99 / max [µs]: estimator {}",
         c.estimator_us.text()
     );
     if r.controller_kind == "mpc" {
         let _ = write!(
-            stages,
+            s,
             " | MPC preparation {} | QP build {} | QP solve {} | method selection ",
             c.mpc_prepare_us.text(),
             c.qp_build_us.text(),
             c.qp_solve_us.text()
         );
         if c.method_selection_ticks == 0 {
-            stages.push_str("none");
+            s.push_str("none");
         } else {
             let _ = write!(
-                stages,
+                s,
                 "{} on {} ticks",
                 c.method_selection_us.text(),
                 c.method_selection_ticks
             );
         }
     }
-    let _ = writeln!(s, "{stages}");
+    s.push('\n');
+    let pl = &r.planner;
     let _ = writeln!(
         s,
-        "  planner {} requests, {} replans: solve p50 {:.1} ms, max {:.1} ms (of it at p50 / max: search {:.1} / {:.1}, SCP build {:.1} / {:.1}, clarabel {:.1} / {:.1} ms)",
-        r.planner.requests,
-        r.planner.replans,
-        r.planner.solve_ms.p50,
-        r.planner.solve_ms.max,
-        r.planner.search_ms.p50,
-        r.planner.search_ms.max,
-        r.planner.scp_build_ms.p50,
-        r.planner.scp_build_ms.max,
-        r.planner.scp_qp_ms.p50,
-        r.planner.scp_qp_ms.max
+        "  planner {} requests, {} replans: solve p50 {:.1} ms, max {:.1} ms (of it at p50 / max: search {}, SCP build {}, clarabel {} ms)",
+        pl.requests,
+        pl.replans,
+        pl.solve_ms.p50,
+        pl.solve_ms.max,
+        pl.search_ms.text(),
+        pl.scp_build_ms.text(),
+        pl.scp_qp_ms.text()
     );
     let _ = writeln!(
         s,
