@@ -122,6 +122,8 @@ fn main() {
     let mut prepare_ns: Vec<u64> = Vec::new();
     let mut select_ns: Vec<u64> = Vec::new();
     let mut build_ns: Vec<u64> = Vec::new();
+    let mut supervisor_ns: Vec<u64> = Vec::new();
+    let mut interventions = 0u64;
     let method = std::env::var("DEADLINE_METHOD").ok().map(|v| {
         v.parse::<config::MovingObstacleMethod>()
             .unwrap_or_else(|e| panic!("DEADLINE_METHOD={v}: {e}"))
@@ -149,6 +151,7 @@ fn main() {
                     ticks.push(dt);
                     best_ticks.push(dt);
                     est_ns.push(core.estimator_ns());
+                    supervisor_ns.push(core.supervisor_ns());
                     if dt > period {
                         misses += 1;
                     }
@@ -174,6 +177,9 @@ fn main() {
                     core.on_path(&rec.answers[next].1);
                     next += 1;
                 }
+            }
+            if pass == 0 {
+                interventions += u64::from(core.supervisor().state().interventions);
             }
         }
         println!(
@@ -213,6 +219,10 @@ fn main() {
     }
     println!("  QP build:             {}", line(&mut build_ns));
     println!("  QP solve:             {}", line(&mut solves));
+    println!(
+        "  safety supervisor:    {} ({interventions} interventions)",
+        line(&mut supervisor_ns)
+    );
     if passes > 1 {
         println!("  per-tick best of {passes} passes:");
         println!("  full controller tick: {}", line(&mut best_ticks));

@@ -137,6 +137,38 @@ pub struct ReplanParams {
     /// A truck that has stood still this long, away from the goal, asks for a new plan from
     /// where it stands (`ReplanReason::Stuck`) [s].
     pub stuck_s: f64,
+    /// After a `no_path` answer the controller asks again this many times, `min_interval_s`
+    /// apart at the earliest and `no_path_retry_s` apart at the latest; when every answer was
+    /// `no_path` the run ends with outcome `no_path`.
+    pub no_path_retries: u32,
+    /// Longest wait between two requests after a `no_path` answer [s].
+    pub no_path_retry_s: f64,
+}
+
+/// The safety supervisor at the end of the controller's tick (the last line of defence, like
+/// an autonomous emergency brake): checks the trajectory the truck will drive with the exact
+/// footprint against mapped obstacles, unconfirmed candidates and predicted tracks within the
+/// braking horizon, and commands the stop that avoids a predicted hit.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorParams {
+    /// Off: the supervisor only checks and counts, never overrides (for comparisons).
+    pub enabled: bool,
+    /// A predicted footprint clearance to a static obstacle (or candidate) below this is a
+    /// hit [m].
+    pub static_margin_m: f64,
+    /// The same for predicted tracks [m].
+    pub moving_margin_m: f64,
+    /// The deceleration the horizon is sized for and the first stop tried [m/s²].
+    pub comfort_decel_mps2: f64,
+    /// The strongest stop [m/s²] (at most `vehicle.max_brake_demand_mps2`).
+    pub emergency_decel_mps2: f64,
+    /// Added to the braking time when sizing the horizon [s].
+    pub horizon_extra_s: f64,
+    /// Longest look-ahead [s].
+    pub max_horizon_s: f64,
+    /// Unconfirmed static candidates with at least this many detections count as obstacles.
+    pub candidate_min_hits: u32,
 }
 
 /// The controller process.
@@ -161,6 +193,8 @@ pub struct ControllerParams {
     pub estimator: crate::estimator::EstimatorParams,
     /// Low-level MPC (4.3).
     pub mpc: crate::mpc::MpcParams,
+    /// Safety supervisor.
+    pub supervisor: SupervisorParams,
 }
 
 impl ControllerParams {
@@ -210,6 +244,56 @@ impl ControllerParams {
             self.replan.initial_max_wait_s,
         );
         iss.positive(&f("replan.stuck_s"), self.replan.stuck_s);
+        iss.int_range(
+            &f("replan.no_path_retries"),
+            self.replan.no_path_retries as u64,
+            0,
+            100,
+        );
+        iss.range(
+            &f("replan.no_path_retry_s"),
+            self.replan.no_path_retry_s,
+            0.0,
+            600.0,
+        );
+        let sv = &self.supervisor;
+        iss.range(
+            &f("supervisor.static_margin_m"),
+            sv.static_margin_m,
+            0.0,
+            2.0,
+        );
+        iss.range(
+            &f("supervisor.moving_margin_m"),
+            sv.moving_margin_m,
+            0.0,
+            3.0,
+        );
+        iss.range(
+            &f("supervisor.comfort_decel_mps2"),
+            sv.comfort_decel_mps2,
+            0.5,
+            10.0,
+        );
+        iss.range(
+            &f("supervisor.emergency_decel_mps2"),
+            sv.emergency_decel_mps2,
+            sv.comfort_decel_mps2.max(0.5),
+            10.0,
+        );
+        iss.range(
+            &f("supervisor.horizon_extra_s"),
+            sv.horizon_extra_s,
+            0.0,
+            5.0,
+        );
+        iss.range(&f("supervisor.max_horizon_s"), sv.max_horizon_s, 0.5, 12.0);
+        iss.int_range(
+            &f("supervisor.candidate_min_hits"),
+            sv.candidate_min_hits as u64,
+            1,
+            1000,
+        );
         self.estimator.validate(iss, &f("estimator"));
         self.mpc.validate(iss, &f("mpc"));
     }

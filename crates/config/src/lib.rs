@@ -17,7 +17,7 @@ pub mod sensors;
 mod validate;
 pub mod vehicle;
 
-pub use controller::{ControllerKind, ControllerParams, MovingObstacleMethod};
+pub use controller::{ControllerKind, ControllerParams, MovingObstacleMethod, SupervisorParams};
 pub use load::{load_scenario, load_scenario_str, Loaded};
 pub use mpc::MpcParams;
 pub use planner::PlannerParams;

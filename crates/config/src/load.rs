@@ -232,6 +232,9 @@ fn section<T: DeserializeOwned>(
     }
 }
 
+/// Longest `duration_s` a scenario may ask for [s] (24 h of sim time).
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
 fn validate_scenario(iss: &mut Issues, f: ScenarioFile, params: &Params) -> Option<Scenario> {
     if f.name.trim().is_empty()
         || !f
@@ -245,7 +248,15 @@ fn validate_scenario(iss: &mut Issues, f: ScenarioFile, params: &Params) -> Opti
             "a non-empty name of letters, digits, '_' and '-'",
         );
     }
+    // A day of sim time at most: longer is a typo (1e308 would never end), not a scenario.
     iss.positive("duration_s", f.duration_s);
+    if f.duration_s.is_finite() && f.duration_s > MAX_DURATION_S {
+        iss.push(
+            "duration_s",
+            f.duration_s,
+            format!("at most {MAX_DURATION_S} s (24 h of sim time)"),
+        );
+    }
     let m = &f.map;
     for (k, v) in [
         ("map.x_min", m.x_min),

@@ -38,6 +38,7 @@ fn every_invalid_scenario_gets_its_own_message() {
         ("NaN", replace("duration_s = 30.0", "duration_s = nan"), &["duration_s", "NaN", "a finite number"]),
         ("infinite", replace("x_max = 100.0", "x_max = inf"), &["map.x_max", "inf", "finite"]),
         ("negative duration", replace("duration_s = 30.0", "duration_s = -5.0"), &["duration_s = -5", "greater than 0"]),
+        ("endless duration", replace("duration_s = 30.0", "duration_s = 1e308"), &["duration_s = 1", "at most 86400 s"]),
         ("negative radius", with("[[static_obstacle]]\nx = 40.0\ny = 10.0\nradius = -1.0"), &["static_obstacle[0].radius = -1", "greater than 0"]),
         ("start inside obstacle", with("[[static_obstacle]]\nx = 1.0\ny = 0.0\nradius = 2.0"), &["static_obstacle[0]", "overlap the truck at the start"]),
         ("goal inside obstacle", with("[[static_obstacle]]\nx = 81.0\ny = 0.0\nradius = 2.0"), &["static_obstacle[0]", "overlap the truck at the goal"]),
@@ -88,5 +89,18 @@ fn every_shipped_scenario_is_valid() {
             n += 1;
         }
     }
-    assert!(n >= 2);
+    // Every file of the folder was loaded (the count is the folder's, so that a scenario that
+    // stopped loading cannot hide behind the others).
+    let files = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|f| {
+            f.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|e| e == "toml")
+        })
+        .count();
+    assert_eq!(n, files);
+    assert!(n >= 18, "{n} scenarios");
 }

@@ -9,4 +9,5 @@ pub mod estimator;
 pub mod mpc;
 pub mod path;
 pub mod planner;
+pub mod supervisor;
 pub mod tick;

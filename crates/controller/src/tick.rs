@@ -15,10 +15,11 @@ use crate::baseline::PurePursuit;
 use crate::estimator::{Estimator, EstimatorOutput, EstimatorSetup};
 use crate::mpc::{LowLevelMpc, MpcInput, MpcOutput};
 use crate::path::TrackedPath;
+use crate::supervisor::{Supervisor, SupervisorInput};
 use config::{ControllerKind, Loaded, Params};
 use ipc_types::{
     Actuation, ActuationMode, ControllerState, EgoEstimate, Header, PathMsg, PathStatus,
-    PlanRequest, Pose, ReplanReason, SensorFrame, Source,
+    PlanRequest, Pose, ReplanReason, SensorFrame, Source, SupervisorReason,
 };
 
 /// What can go wrong at set-up.
@@ -102,6 +103,15 @@ pub struct ControllerCore {
     stuck_limit_ticks: u64,
     /// Wall time of the last tick's estimator step [ns] (diagnostic, not deterministic).
     estimator_ns: u64,
+    /// The safety supervisor at the end of the tick.
+    supervisor: Box<Supervisor>,
+    /// Wall time of the last tick's supervisor [ns] (diagnostic, not deterministic).
+    supervisor_ns: u64,
+    /// Consecutive `NoPath` answers.
+    no_path_answers: u32,
+    /// Every retry after a `NoPath` answer was answered `NoPath` too: the controller holds the
+    /// truck and tells the plant (mode [`ActuationMode::NoPath`]).
+    gave_up: bool,
 }
 
 impl ControllerCore {
@@ -162,6 +172,10 @@ impl ControllerCore {
             mpc_engaged: false,
             mpc_methods: 0,
             estimator_ns: 0,
+            supervisor: Box::new(Supervisor::new(&params)),
+            supervisor_ns: 0,
+            no_path_answers: 0,
+            gave_up: false,
             params,
         })
     }
@@ -194,9 +208,18 @@ impl ControllerCore {
         self.pending_valid = false;
         self.outstanding = None;
         match self.pending.status {
-            PathStatus::NewPath => self.path.install(&self.pending),
+            PathStatus::NewPath => {
+                self.path.install(&self.pending);
+                self.no_path_answers = 0;
+            }
             PathStatus::KeepCurrent => {}
-            PathStatus::NoPath => self.path.valid = false,
+            PathStatus::NoPath => {
+                self.path.valid = false;
+                self.no_path_answers += 1;
+                if self.no_path_answers > self.params.controller.replan.no_path_retries {
+                    self.gave_up = true;
+                }
+            }
         }
     }
 
@@ -221,6 +244,21 @@ impl ControllerCore {
         self.estimator_ns
     }
 
+    /// Wall time of the last tick's safety supervisor [ns] (diagnostic, not deterministic).
+    pub fn supervisor_ns(&self) -> u64 {
+        self.supervisor_ns
+    }
+
+    /// The safety supervisor.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    /// True once the controller gave up after `no_path` answers to every retry.
+    pub fn gave_up(&self) -> bool {
+        self.gave_up
+    }
+
     /// One control tick on `frame`.
     pub fn step(&mut self, frame: &SensorFrame, out: &mut TickOutput) -> TickStatus {
         let tick = frame.tick;
@@ -243,8 +281,18 @@ impl ControllerCore {
                 let first = *self.first_tick.get_or_insert(tick);
                 (settled || tick >= first + self.initial_wait_ticks)
                     .then_some(ReplanReason::Initial)
-            } else if !interval_ok {
+            } else if !interval_ok || self.gave_up {
                 None
+            } else if self.no_path_answers > 0
+                && !self.path.valid
+                && tick
+                    >= self.last_request_tick.unwrap_or(0)
+                        + (self.params.controller.replan.no_path_retry_s
+                            * self.params.controller.rate_hz)
+                            .round() as u64
+            {
+                // No path: ask again from where the truck stands (the map may have grown).
+                Some(ReplanReason::Stuck)
             } else if self.est.map.version != self.requested_map_version {
                 Some(ReplanReason::MapChanged)
             } else if self.path.valid
@@ -364,6 +412,57 @@ impl ControllerCore {
             a.mode = ActuationMode::ControlledStop;
             status = TickStatus::NonFiniteCaught;
         }
+        if self.gave_up {
+            // No path after every retry: hold still, and say so once standing.
+            a.vref_mps = 0.0;
+            a.brake_demand_mps2 = self
+                .params
+                .controller
+                .supervisor
+                .comfort_decel_mps2
+                .min(v.max_brake_demand_mps2);
+            a.mode = if self.est.ego.pose.speed.abs() < crate::supervisor::STANDING_MPS {
+                ActuationMode::NoPath
+            } else {
+                ActuationMode::ControlledStop
+            };
+        }
+
+        // The safety supervisor: the last word on the command.
+        let t_sup = std::time::Instant::now();
+        let mpc_step_s = self.params.controller.mpc.sample_time_s;
+        let prediction: &[crate::mpc::PredictedPoint] = match &self.mpc {
+            Some((_, mout)) if self.mpc_engaged => &mout.predicted[..mout.predicted_len],
+            _ => &[],
+        };
+        let e = &self.est.ego.pose;
+        let sin = SupervisorInput {
+            x: e.x,
+            y: e.y,
+            heading: e.heading,
+            speed: e.speed,
+            prediction,
+            mpc_step_s,
+            path: &self.path,
+            map: &self.est.map,
+            tracks: &self.est.tracks,
+        };
+        let min_hits = self.params.controller.supervisor.candidate_min_hits;
+        let map_builder = self.estimator.map();
+        let overridden = self.supervisor.step(
+            &sin,
+            |f| map_builder.for_each_static_candidate(min_hits, f),
+            &mut a,
+        ) != SupervisorReason::None;
+        if overridden {
+            if let Some((mpc, _)) = &mut self.mpc {
+                // The MPC's next tick starts from the command that was really sent.
+                let (e_i, a_b) = mpc.internal_states();
+                mpc.set_last_command(&a, e_i, a_b);
+            }
+        }
+        self.supervisor_ns = t_sup.elapsed().as_nanos() as u64;
+
         self.last_curvature = a.curvature_demand_1pm;
         let p = self.est.ego.pose;
         let standing = p.speed.abs() < crate::mpc::STANDING_SPEED_MPS;
@@ -394,6 +493,7 @@ impl ControllerCore {
         };
         st.mpc_methods = self.mpc_methods;
         st.map = self.est.map;
+        st.supervisor = *self.supervisor.state();
         status
     }
 }

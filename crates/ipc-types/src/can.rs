@@ -54,7 +54,7 @@
 //! - bits 0–15 vRef: 1/512 m/s per bit, offset −64 m/s, valid raw 0..=0xFAFF (−64…61.498 m/s);
 //!   resolution 0.00195 m/s. Zero is raw 0x8000 exactly. Config range −2.78…22.22 m/s (and the
 //!   validation limits −20…50 m/s) fit.
-//! - bits 16–19 actuation mode ([`ActuationMode`] 0–3; 15 "not available"; others rejected).
+//! - bits 16–19 actuation mode ([`ActuationMode`] 0–5; 15 "not available"; others rejected).
 //! - bits 48–51 message counter, bits 56–63 CRC-8 ([`crc8_j1850`] over the four identifier
 //!   bytes, least significant first, then data bytes 0–6).
 //!
@@ -492,7 +492,7 @@ pub const SIG_VREF: SignalSpec = SignalSpec {
     max: -64.0 + RAW16_VALID_MAX as f64 / 512.0,
     unit: "m/s",
 };
-/// Actuation mode ([`ActuationMode`] as 0..=3).
+/// Actuation mode ([`ActuationMode`] as 0..=5).
 pub const SIG_VREF_MODE: SignalSpec = enum_signal("VREF_ActuationMode", 16, 4);
 /// VREF_CMD message counter.
 pub const SIG_VREF_COUNTER: SignalSpec = enum_signal("VREF_MessageCounter", 48, 4);
@@ -597,16 +597,20 @@ pub const fn mode_code(mode: ActuationMode) -> u8 {
         ActuationMode::Fallback => 1,
         ActuationMode::ControlledStop => 2,
         ActuationMode::Holding => 3,
+        ActuationMode::SupervisorStop => 4,
+        ActuationMode::NoPath => 5,
     }
 }
 
-/// [`ActuationMode`] of a wire code, `None` for 4..=15.
+/// [`ActuationMode`] of a wire code, `None` for 6..=15.
 pub const fn mode_from_code(code: u8) -> Option<ActuationMode> {
     match code {
         0 => Some(ActuationMode::Normal),
         1 => Some(ActuationMode::Fallback),
         2 => Some(ActuationMode::ControlledStop),
         3 => Some(ActuationMode::Holding),
+        4 => Some(ActuationMode::SupervisorStop),
+        5 => Some(ActuationMode::NoPath),
         _ => None,
     }
 }

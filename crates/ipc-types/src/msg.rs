@@ -244,6 +244,12 @@ pub enum ActuationMode {
     ControlledStop = 2,
     /// The goal is reached; the truck holds still.
     Holding = 3,
+    /// The safety supervisor overrode the controller's command with a stop: a hit was
+    /// predicted on the trajectory the truck would have driven.
+    SupervisorStop = 4,
+    /// The planner found no path, asked again `replan.no_path_retries` times: the truck holds
+    /// still and the controller gives up (the plant ends the run with outcome `no_path`).
+    NoPath = 5,
 }
 
 /// The three commands of the low-level planner (4.3): reference speed, brake demand, curvature
@@ -547,6 +553,60 @@ pub struct ControllerState {
     pub mpc_methods: u32,
     /// The map after this tick's updates.
     pub map: MapSnapshot,
+    /// The safety supervisor this tick.
+    pub supervisor: SupervisorState,
+}
+
+/// Why the safety supervisor stopped the truck: the kind of the first predicted hit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[repr(u32)]
+pub enum SupervisorReason {
+    /// Not intervening.
+    #[default]
+    None = 0,
+    /// A mapped static obstacle.
+    Static = 1,
+    /// An unconfirmed static candidate detection.
+    Candidate = 2,
+    /// A predicted moving-obstacle track.
+    Moving = 3,
+}
+
+impl SupervisorReason {
+    /// Index into [`SupervisorState::by_reason`] (0 for `None`).
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+    /// The `report.json` spelling.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            SupervisorReason::None => "none",
+            SupervisorReason::Static => "static",
+            SupervisorReason::Candidate => "candidate",
+            SupervisorReason::Moving => "moving",
+        }
+    }
+}
+
+/// The safety supervisor's state after a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct SupervisorState {
+    /// Why it overrides the command this tick (`None`: the controller's command went out).
+    pub active: SupervisorReason,
+    /// Interventions so far (a stop that started; the ticks it lasted are not counted again).
+    pub interventions: u32,
+    /// Interventions so far by reason, indexed by [`SupervisorReason::index`].
+    pub by_reason: [u32; 4],
+    /// Ticks so far with a hit predicted while disabled (`supervisor.enabled = false`).
+    pub predicted_while_disabled: u32,
+    /// Predicted time to the first hit this tick (infinite without one) [s].
+    pub time_to_hit_s: f64,
+    /// Smallest predicted footprint clearance over the checked horizon this tick, less the
+    /// supervisor's margin of the obstacle's kind (negative: inside the margin) [m].
+    pub min_predicted_clearance_m: f64,
+    /// Deceleration of the commanded stop this tick (0 without one) [m/s²].
+    pub stop_decel_mps2: f64,
 }
 
 /// Outcome of a run (`report.json`).
@@ -564,6 +624,8 @@ pub enum Outcome {
     Collision = 3,
     /// A process died or the user interrupted the run.
     Aborted = 4,
+    /// The planner found no path (after the controller's retries); the truck stood still.
+    NoPath = 5,
 }
 
 impl Outcome {
@@ -575,6 +637,7 @@ impl Outcome {
             Outcome::Timeout => "timeout",
             Outcome::Collision => "collision",
             Outcome::Aborted => "aborted",
+            Outcome::NoPath => "no_path",
         }
     }
 }
@@ -707,6 +770,8 @@ pub struct ControllerTiming {
     pub mpc_prepare_ns: u64,
     /// Wall time of the MPC's method selection this tick (4.3.6) [ns] (0 on ticks without one).
     pub mpc_select_ns: u64,
+    /// Wall time of this tick's safety supervisor [ns].
+    pub supervisor_ns: u64,
 }
 
 /// Planner wall-clock diagnostics, one per answered request (not part of the deterministic log).
@@ -737,6 +802,7 @@ unsafe impl ZeroCopySend for MotionModel {}
 unsafe impl ZeroCopySend for ReplanReason {}
 unsafe impl ZeroCopySend for PathStatus {}
 unsafe impl ZeroCopySend for Outcome {}
+unsafe impl ZeroCopySend for SupervisorReason {}
 
 #[cfg(test)]
 mod tests {

@@ -151,6 +151,8 @@ fn commands() -> Vec<Actuation> {
         ActuationMode::Fallback,
         ActuationMode::ControlledStop,
         ActuationMode::Holding,
+        ActuationMode::SupervisorStop,
+        ActuationMode::NoPath,
     ];
     for i in 0..=200 {
         let s = i as f64 / 200.0;
@@ -158,7 +160,7 @@ fn commands() -> Vec<Actuation> {
             vref_mps: -2.78 + s * (22.22 + 2.78),
             brake_demand_mps2: 6.0 * s,
             curvature_demand_1pm: -0.17 + 0.34 * (1.0 - s),
-            mode: modes[i % 4],
+            mode: modes[i % modes.len()],
             ..Actuation::default()
         });
     }

@@ -64,6 +64,8 @@ fn every_signal_round_trips_over_its_whole_range_within_half_a_step() {
         ActuationMode::Fallback,
         ActuationMode::ControlledStop,
         ActuationMode::Holding,
+        ActuationMode::SupervisorStop,
+        ActuationMode::NoPath,
     ];
     let (hv, hb, hc) = (
         0.5 * SIG_VREF.factor,
@@ -86,7 +88,7 @@ fn every_signal_round_trips_over_its_whole_range_within_half_a_step() {
                 rng.uniform(CURV_RANGE.0, CURV_RANGE.1),
             ),
         };
-        let mode = modes[k % 4];
+        let mode = modes[k % modes.len()];
         let (rep, got) = round_trip(&mut enc, &mut dec, &act(v, b, c, mode));
         assert_eq!(
             (rep.clamped, rep.non_finite),

@@ -22,7 +22,9 @@
 //! sub-step; else goal reached when, at the end of a tick, the true position is within
 //! `controller.goal.position_m` of the goal, the heading within `goal.heading_rad`, and
 //! `|v − goal speed| < goal.speed_mps`; else timeout when the sim time has reached
-//! `duration_s`; else running. The first outcome other than running is kept (latched). A
+//! `duration_s`; else running. No path comes right after collision: when the controller
+//! declared it (a command with mode [`ActuationMode::NoPath`]: the planner found no path after
+//! the controller's retries), the run ends with outcome no path. The first outcome other than running is kept (latched). A
 //! period is always integrated to its end (the outcome is reported at tick granularity; the
 //! clearance and collision counters see every sub-step).
 //!
@@ -36,7 +38,8 @@ use crate::world::World;
 use config::{Goal, Params, Scenario};
 use ipc_types::geometry::{wrap_angle, Footprint};
 use ipc_types::{
-    Actuation, Header, Outcome, SensorFrame, Source, TruckState, Truth, MAX_WORLD_OBSTACLES,
+    Actuation, ActuationMode, Header, Outcome, SensorFrame, Source, TruckState, Truth,
+    MAX_WORLD_OBSTACLES,
 };
 
 /// Longest integration sub-step [ns] (200 Hz, issue 2).
@@ -125,6 +128,8 @@ pub struct Plant {
     collisions: u32,
     in_collision: [bool; MAX_WORLD_OBSTACLES],
     collided: bool,
+    /// The controller declared no path (mode `NoPath`).
+    no_path: bool,
     outcome: Outcome,
     stale_commands: u32,
     initial_done: bool,
@@ -224,6 +229,7 @@ impl Plant {
             collisions: 0,
             in_collision: [false; MAX_WORLD_OBSTACLES],
             collided: false,
+            no_path: false,
             outcome: Outcome::Running,
             stale_commands: 0,
             initial_done: false,
@@ -269,6 +275,10 @@ impl Plant {
                 && c.brake_demand_mps2.is_finite()
                 && c.curvature_demand_1pm.is_finite()
         });
+        if good.is_some_and(|c| c.mode == ActuationMode::NoPath) {
+            // The controller gave up: no path after its retries (it holds the truck still).
+            self.no_path = true;
+        }
         match good {
             Some(c) => {
                 self.stopping = false;
@@ -334,6 +344,8 @@ impl Plant {
         if self.outcome == Outcome::Running {
             self.outcome = if self.collided {
                 Outcome::Collision
+            } else if self.no_path {
+                Outcome::NoPath
             } else if self.at_goal() {
                 Outcome::GoalReached
             } else if self.t_ns >= self.duration_ns {

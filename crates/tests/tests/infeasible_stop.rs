@@ -134,17 +134,25 @@ fn obstacle_appearing_5m_ahead_at_15mps_gives_the_controlled_stop() {
             "tick {k}: curvature rate {a:?}"
         );
         last_curv = a.curvature_demand_1pm;
-        if appeared.is_some() && first_stop.is_none() && a.mode == ActuationMode::ControlledStop {
-            let reason = core.mpc_output().map(|m| m.stop_reason);
-            assert_eq!(reason, Some(StopReason::Infeasible), "tick {k}");
+        let stopping = matches!(
+            a.mode,
+            ActuationMode::ControlledStop | ActuationMode::SupervisorStop
+        );
+        if appeared.is_some() && first_stop.is_none() && stopping {
+            // The MPC's infeasible stop, or the safety supervisor's, whichever comes first
+            // (the supervisor sees the unconfirmed candidate detections too).
+            if a.mode == ActuationMode::ControlledStop {
+                let reason = core.mpc_output().map(|m| m.stop_reason);
+                assert_eq!(reason, Some(StopReason::Infeasible), "tick {k}");
+            }
             first_stop = Some((k, last_speed));
         }
         if let Some((s, _)) = first_stop {
             // Once stopping, the truck keeps braking hard with the set point at most its speed.
             if k < s + 10 {
-                assert_eq!(a.mode, ActuationMode::ControlledStop, "tick {k}: {a:?}");
+                assert!(stopping, "tick {k}: {a:?}");
             }
-            if a.mode == ActuationMode::ControlledStop {
+            if stopping {
                 assert!(
                     a.brake_demand_mps2 >= p.controller.mpc.stop_brake_mps2 - 1e-9,
                     "tick {k}: {a:?}"

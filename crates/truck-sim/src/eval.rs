@@ -7,7 +7,7 @@ use controller::path::TrackedPath;
 use ipc_types::geometry::wrap_angle;
 use ipc_types::{
     ControllerState, ControllerTiming, Outcome, PathMsg, PathStatus, PlanRequest, PlannerTiming,
-    Truth,
+    SupervisorReason, Truth,
 };
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -63,6 +63,12 @@ pub struct RunRecord {
     pub scp_build_ns: Vec<u64>,
     /// Of those: clarabel [ns].
     pub scp_qp_ns: Vec<u64>,
+    /// Safety supervisor wall times [ns], every tick.
+    pub supervisor_ns: Vec<u64>,
+    /// Ticks the supervisor overrode the command.
+    pub supervisor_active_ticks: u64,
+    /// Where the supervisor's stops started (estimate x, y) and the last tick of each.
+    pub supervisor_marks: Vec<(f64, f64, u64)>,
     /// Actuation commands seen.
     pub actuations: u64,
     /// Largest brake demand commanded [m/s²].
@@ -114,6 +120,19 @@ impl RunRecord {
     /// Takes one controller state.
     pub fn on_state(&mut self, s: &ControllerState) {
         self.states.push(*s);
+        if s.supervisor.active != ipc_types::SupervisorReason::None {
+            self.supervisor_active_ticks += 1;
+            let e = &s.estimate.pose;
+            if self
+                .supervisor_marks
+                .last()
+                .is_none_or(|m| m.2 + 1 < s.tick)
+            {
+                self.supervisor_marks.push((e.x, e.y, s.tick));
+            } else if let Some(m) = self.supervisor_marks.last_mut() {
+                m.2 = s.tick;
+            }
+        }
         for (m, n) in self.method_ticks.iter_mut().enumerate() {
             if s.mpc_methods & (1 << m) != 0 {
                 *n += 1;
@@ -155,6 +174,7 @@ impl RunRecord {
         if t.mpc_select_ns > 0 {
             self.mpc_select_ns.push(t.mpc_select_ns);
         }
+        self.supervisor_ns.push(t.supervisor_ns);
         self.last_timing = Some(*t);
     }
 
@@ -304,6 +324,29 @@ pub struct ControllerReport {
     pub method_ticks: [u64; 4],
     /// The configured `moving_obstacle_method` (after `--method`): "1" … "4" or "auto".
     pub moving_obstacle_method: String,
+    /// Safety supervisor stops that started (a stop held over many ticks counts once).
+    pub supervisor_interventions: u32,
+    /// Of those, by the kind of the first predicted hit.
+    pub supervisor_reasons: SupervisorReasons,
+    /// Ticks the supervisor's stop overrode the controller's command.
+    pub supervisor_active_ticks: u64,
+    /// Ticks that predicted a hit while the supervisor was disabled (`supervisor.enabled =
+    /// false`: counted, not acted on).
+    pub supervisor_predicted_while_disabled: u32,
+    /// Safety supervisor wall time [µs], every tick.
+    pub supervisor_us: Percentiles,
+}
+
+/// Supervisor interventions by reason.
+#[derive(Debug, Serialize)]
+pub struct SupervisorReasons {
+    /// A mapped static obstacle.
+    #[serde(rename = "static")]
+    pub static_obstacle: u32,
+    /// An unconfirmed static candidate detection.
+    pub candidate: u32,
+    /// A predicted moving-obstacle track.
+    pub moving: u32,
 }
 
 /// Planner figures.
@@ -544,6 +587,7 @@ pub fn build_report(
     let (lat_rms, lat_max) = rms_and_max(&rec.lateral_errors);
     let (true_lat_rms, true_lat_max) = rms_and_max(&true_lateral_errors(rec));
     let st = rec.states.last();
+    let sup = st.map(|s| &s.supervisor);
     Report {
         scenario: s.name.clone(),
         seed: s.seed,
@@ -601,6 +645,15 @@ pub fn build_report(
             method_selection_us: Percentiles::of_ns(&rec.mpc_select_ns),
             method_selection_ticks: rec.mpc_select_ns.len() as u64,
             estimator_us: Percentiles::of_ns(&rec.estimator_ns),
+            supervisor_interventions: sup.map_or(0, |s| s.interventions),
+            supervisor_reasons: SupervisorReasons {
+                static_obstacle: sup.map_or(0, |s| s.by_reason[SupervisorReason::Static.index()]),
+                candidate: sup.map_or(0, |s| s.by_reason[SupervisorReason::Candidate.index()]),
+                moving: sup.map_or(0, |s| s.by_reason[SupervisorReason::Moving.index()]),
+            },
+            supervisor_active_ticks: rec.supervisor_active_ticks,
+            supervisor_predicted_while_disabled: sup.map_or(0, |s| s.predicted_while_disabled),
+            supervisor_us: Percentiles::of_ns(&rec.supervisor_ns),
         },
         planner: PlannerReport {
             replans: rec.answers[0].saturating_sub(1),
@@ -672,6 +725,13 @@ pub fn summary(r: &Report) -> String {
     if let Some(a) = &r.abort_reason {
         let _ = writeln!(s, "  aborted: {a}");
     }
+    if r.outcome == Outcome::NoPath.as_str() {
+        let _ = writeln!(
+            s,
+            "  no path: the planner found no safe path to the goal over the map as known ({} no_path answers: the request and every retry of [controller.replan] no_path_retries); the truck held still",
+            r.planner.no_path
+        );
+    }
     let _ = writeln!(
         s,
         "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m (static {}, moving {}) | collisions {}",
@@ -698,6 +758,12 @@ pub fn summary(r: &Report) -> String {
         r.controller.allocations_other
     );
     let c = &r.controller;
+    let sr = &c.supervisor_reasons;
+    let _ = writeln!(
+        s,
+        "  safety supervisor: {} interventions (static {}, candidate {}, moving {}), {} ticks stopping",
+        c.supervisor_interventions, sr.static_obstacle, sr.candidate, sr.moving, c.supervisor_active_ticks
+    );
     let _ = write!(
         s,
         "  stages p50 / p99 / max [µs]: estimator {}",
@@ -722,6 +788,7 @@ pub fn summary(r: &Report) -> String {
             );
         }
     }
+    let _ = write!(s, " | supervisor {}", c.supervisor_us.text());
     s.push('\n');
     let pl = &r.planner;
     let _ = writeln!(
@@ -894,9 +961,19 @@ pub fn trajectory_svg(loaded: &Loaded, rec: &RunRecord) -> String {
         px(g.x),
         py(g.y)
     );
+    // Where the safety supervisor started a stop: a magenta cross.
+    for &(x, y, _) in &rec.supervisor_marks {
+        let (cx, cy) = (px(x), py(y));
+        let _ = writeln!(
+            s,
+            r##"<path d="M{:.1},{:.1} l12,12 m0,-12 l-12,12" stroke="#d62ad6" stroke-width="3"/>"##,
+            cx - 6.0,
+            cy - 6.0
+        );
+    }
     let _ = writeln!(
         s,
-        r##"<text x="20" y="{:.0}">{}: black executed (true) path, orange footprint every 3 s, dashed planned paths,</text>"##,
+        r##"<text x="20" y="{:.0}">{}: black executed (true) path, orange footprint every 3 s, dashed planned paths, magenta cross a supervisor stop,</text>"##,
         h - 38.0,
         loaded.scenario.name
     );

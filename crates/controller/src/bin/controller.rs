@@ -208,6 +208,7 @@ fn run(args: &Args) -> Result<(), String> {
         t.mpc_prepare_ns = m.map_or(0, |m| m.prepare_ns);
         t.mpc_select_ns = m.map_or(0, |m| m.select_ns);
         t.estimator_ns = core.estimator_ns();
+        t.supervisor_ns = core.supervisor_ns();
         if alloc_trace {
             eprintln!(
                 "tick {} allocs {} published {}",

@@ -479,6 +479,19 @@ impl MapBuilder {
         self.candidates.iter().filter(|c| c.active).count()
     }
 
+    /// Calls `f(x, y, radius)` for every active candidate that looks static (no moving range
+    /// rate vote) and has at least `min_hits` detections: what the radar has seen but the map
+    /// has not confirmed yet (the safety supervisor treats these as obstacles). Allocates
+    /// nothing.
+    pub fn for_each_static_candidate(&self, min_hits: u32, mut f: impl FnMut(f64, f64, f64)) {
+        for c in &self.candidates {
+            if c.active && c.moving_votes == 0 && c.hits >= min_hits.max(1) {
+                let (x, y) = c.info.mean();
+                f(x, y, c.radius_sum / c.hits as f64);
+            }
+        }
+    }
+
     /// The best mapped obstacle for `g`: `(index, squared Mahalanobis distance)`.
     pub fn gate(&self, g: &GlobalDetection) -> Option<(usize, f64)> {
         let floor = MAP_CENTRE_STD_FLOOR_M * MAP_CENTRE_STD_FLOOR_M;

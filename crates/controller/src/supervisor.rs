@@ -1,0 +1,614 @@
+//! The safety supervisor: the last line of defence at the end of the controller's tick (DESIGN.md
+//! "Defence in depth"; the role Autoware's autonomous emergency braking and predicted-path checker
+//! play).
+//!
+//! Every tick it takes the command the controller chose and the trajectory the truck will drive
+//! with it (the MPC's prediction, or, without one, the followed path ahead at the speed the
+//! command gives), samples it every [`SAMPLE_S`] over the braking horizon, and checks the exact
+//! footprint rectangle ([`Footprint::circle_clearance`], not the MPC's covering circles) against
+//! everything known:
+//! - the mapped static obstacles,
+//! - unconfirmed static candidate detections (what the radar saw but the map has not yet
+//!   confirmed),
+//! - the moving-obstacle tracks, each predicted with its motion model (3.11–3.13) to the
+//!   sample's time.
+//!
+//! The braking horizon is the time to stop at `comfort_decel_mps2` plus the actuator lags and
+//! `horizon_extra_s` (at most `max_horizon_s`): a hit further away leaves the controller (and a
+//! re-plan) time to resolve it. When a hit is predicted, the supervisor tries stops of rising
+//! deceleration (comfort, half-way, emergency), each along the same trajectory's geometry at the
+//! braking speed profile, and commands the gentlest one whose footprint stays clear of every
+//! hit, or the emergency stop when none does (`vRef` 0, the brake demand, the controller's own
+//! curvature demand, mode [`ActuationMode::SupervisorStop`]). A stop, once started, is held until
+//! the truck stands; from then on the supervisor releases as soon as the controller's trajectory
+//! is clear again, else it keeps holding (and the controller's `Stuck` re-plan asks for a path
+//! from where the truck stands).
+//!
+//! # Memory allocation
+//! None after [`Supervisor::new`]: the trajectory and the nearby obstacles live in fixed-size
+//! arrays ([`MAX_SAMPLES`] samples, [`MAX_NEAR`] obstacles: more are counted in
+//! [`Supervisor::near_overflow`] and the nearest kept).
+
+use crate::mpc::PredictedPoint;
+use crate::path::TrackedPath;
+use config::{Params, SupervisorParams};
+use heapless::Vec as HVec;
+use ipc_types::geometry::Footprint;
+use ipc_types::{
+    Actuation, ActuationMode, MapSnapshot, MotionModel, SupervisorReason, SupervisorState,
+    TrackList,
+};
+
+/// Time between two checked samples of the trajectory [s].
+pub const SAMPLE_S: f64 = 0.05;
+/// Samples of the checked trajectory (covers 12 s, the largest `max_horizon_s`).
+pub const MAX_SAMPLES: usize = 241;
+/// Obstacles near enough to be checked (static, candidates and tracks together).
+pub const MAX_NEAR: usize = 32;
+/// Speed under which the truck counts as standing [m/s].
+pub const STANDING_MPS: f64 = 0.1;
+
+/// One checked sample: pose, time and arc length along the trajectory.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sample {
+    t: f64,
+    s: f64,
+    x: f64,
+    y: f64,
+    /// sin and cos of the heading, once per sample.
+    sin: f64,
+    cos: f64,
+}
+
+impl Sample {
+    fn new(t: f64, s: f64, x: f64, y: f64, heading: f64) -> Self {
+        let (sin, cos) = heading.sin_cos();
+        Self {
+            t,
+            s,
+            x,
+            y,
+            sin,
+            cos,
+        }
+    }
+}
+
+/// An obstacle near the trajectory.
+#[derive(Debug, Clone, Copy)]
+struct Near {
+    x: f64,
+    y: f64,
+    r: f64,
+    /// Distance from the truck to the centre, for keeping the nearest on overflow.
+    d: f64,
+    kind: SupervisorReason,
+    /// Track motion (zero for static ones): speed, heading, turn rate, model.
+    v: f64,
+    heading: f64,
+    turn_rate: f64,
+    model: MotionModel,
+    /// Margin-reduced clearance now (sample 0), see [`Supervisor::is_hit`].
+    c0: f64,
+}
+
+impl Near {
+    /// Centre at time `t` from now (3.11–3.13).
+    fn at(&self, t: f64) -> (f64, f64) {
+        if self.kind != SupervisorReason::Moving || self.model == MotionModel::ConstantPosition {
+            return (self.x, self.y);
+        }
+        let w = if self.model == MotionModel::CoordinatedTurn {
+            self.turn_rate
+        } else {
+            0.0
+        };
+        if w.abs() < 1e-6 {
+            let (s, c) = self.heading.sin_cos();
+            (self.x + self.v * c * t, self.y + self.v * s * t)
+        } else {
+            let h1 = self.heading + w * t;
+            (
+                self.x + self.v / w * (h1.sin() - self.heading.sin()),
+                self.y - self.v / w * (h1.cos() - self.heading.cos()),
+            )
+        }
+    }
+}
+
+/// What the truck is doing and what it knows, for one check.
+pub struct SupervisorInput<'a> {
+    /// Estimated pose (speed signed: negative in reverse).
+    pub x: f64,
+    /// Y [m].
+    pub y: f64,
+    /// Heading [rad].
+    pub heading: f64,
+    /// Speed [m/s].
+    pub speed: f64,
+    /// The MPC's prediction of this tick (step 0 = now, `mpc_step_s` apart), or empty.
+    pub prediction: &'a [PredictedPoint],
+    /// Step of `prediction` [s].
+    pub mpc_step_s: f64,
+    /// The followed path (used when there is no prediction).
+    pub path: &'a TrackedPath,
+    /// Mapped static obstacles.
+    pub map: &'a MapSnapshot,
+    /// Moving-obstacle tracks.
+    pub tracks: &'a TrackList,
+}
+
+/// The safety supervisor (see the module doc).
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    p: SupervisorParams,
+    footprint: Footprint,
+    reach_pad: f64,
+    lag_s: f64,
+    max_decel: f64,
+    samples: [Sample; MAX_SAMPLES],
+    n_samples: usize,
+    near: HVec<Near, MAX_NEAR>,
+    /// The stop being held (`None`: not intervening).
+    holding: SupervisorReason,
+    hold_decel: f64,
+    state: SupervisorState,
+    near_overflow: u64,
+}
+
+impl Supervisor {
+    /// Set-up from the controller's parameters.
+    ///
+    /// # Memory allocation
+    /// None beyond the value itself (about 12 kB of fixed arrays).
+    pub fn new(params: &Params) -> Self {
+        let v = &params.vehicle;
+        let footprint = v.footprint();
+        Self {
+            p: params.controller.supervisor.clone(),
+            reach_pad: footprint.centre_offset().abs() + footprint.bounding_radius(),
+            footprint,
+            // The command reaches the plant one period later; the brake builds up with T_b.
+            lag_s: 1.0 / params.controller.rate_hz + v.t_b_s,
+            max_decel: params
+                .controller
+                .supervisor
+                .emergency_decel_mps2
+                .min(v.max_brake_demand_mps2),
+            samples: [Sample::default(); MAX_SAMPLES],
+            n_samples: 0,
+            near: HVec::new(),
+            holding: SupervisorReason::None,
+            hold_decel: 0.0,
+            state: SupervisorState {
+                time_to_hit_s: f64::INFINITY,
+                min_predicted_clearance_m: f64::INFINITY,
+                ..Default::default()
+            },
+            near_overflow: 0,
+        }
+    }
+
+    /// The state after the last [`Self::step`].
+    pub fn state(&self) -> &SupervisorState {
+        &self.state
+    }
+
+    /// Ticks on which more obstacles were near than [`MAX_NEAR`] (the nearest were checked).
+    pub fn near_overflow(&self) -> u64 {
+        self.near_overflow
+    }
+
+    /// Checks `cmd` (the controller's command, already limited) and overrides it with a stop
+    /// when a hit is predicted; `candidates` calls its argument with `(x, y, radius)` for each
+    /// unconfirmed static candidate. Returns the reason of the override (`None`: `cmd` left as
+    /// it was).
+    pub fn step(
+        &mut self,
+        inp: &SupervisorInput<'_>,
+        candidates: impl FnOnce(&mut dyn FnMut(f64, f64, f64)),
+        cmd: &mut Actuation,
+    ) -> SupervisorReason {
+        let st = &mut self.state;
+        st.active = SupervisorReason::None;
+        st.time_to_hit_s = f64::INFINITY;
+        st.min_predicted_clearance_m = f64::INFINITY;
+        st.stop_decel_mps2 = 0.0;
+        let finite = [inp.x, inp.y, inp.heading, inp.speed]
+            .iter()
+            .all(|v| v.is_finite());
+        if !finite {
+            // Nothing to check against; the tick's own non-finite guard stops the truck.
+            self.holding = SupervisorReason::None;
+            return SupervisorReason::None;
+        }
+        let v0 = inp.speed.abs();
+        // Sized by the fastest the truck is or is about to be (a standing truck that is told
+        // to drive off looks as far as it would need to stop from the speed it will reach).
+        let v_plan = inp
+            .prediction
+            .iter()
+            .fold(v0.max(cmd.vref_mps.abs()), |m, q| m.max(q.speed.abs()));
+        let horizon = (self.lag_s + v_plan / self.p.comfort_decel_mps2 + self.p.horizon_extra_s)
+            .min(self.p.max_horizon_s);
+        self.build_trajectory(inp, cmd, horizon);
+        self.collect_near(inp, candidates);
+        let hit = self.first_hit();
+
+        let standing = v0 < STANDING_MPS;
+        if self.holding != SupervisorReason::None && standing && hit.is_none() {
+            // Stopped, and the controller's trajectory is clear again: release.
+            self.holding = SupervisorReason::None;
+        }
+        let reason = match (hit, self.holding) {
+            (Some((k, kind)), SupervisorReason::None) => {
+                let t = self.samples[k].t;
+                self.state.time_to_hit_s = t;
+                if !self.p.enabled {
+                    self.state.predicted_while_disabled += 1;
+                    return SupervisorReason::None;
+                }
+                let decel = self.choose_decel(k, v0);
+                if cmd.brake_demand_mps2 >= decel - 1e-9 && cmd.vref_mps.abs() <= v0 + 0.05 {
+                    // The controller already commands a stop at least this strong (the MPC's
+                    // controlled stop): nothing to override.
+                    return SupervisorReason::None;
+                }
+                self.hold_decel = decel;
+                self.holding = kind;
+                self.state.interventions += 1;
+                self.state.by_reason[kind.index()] += 1;
+                kind
+            }
+            (hit, held) if held != SupervisorReason::None => {
+                if let Some((k, _)) = hit {
+                    self.state.time_to_hit_s = self.samples[k].t;
+                    // A new hit nearer than the held stop allows: brake harder.
+                    let d = self.choose_decel(k, v0);
+                    self.hold_decel = self.hold_decel.max(d);
+                }
+                held
+            }
+            _ => SupervisorReason::None,
+        };
+        if reason == SupervisorReason::None {
+            return reason;
+        }
+        // The stop: vRef 0, the brake, the controller's own steering (it keeps the truck on
+        // the trajectory whose geometry the stop was checked along).
+        let decel = if standing {
+            self.p.comfort_decel_mps2.min(self.max_decel)
+        } else {
+            self.hold_decel
+        };
+        if cmd.brake_demand_mps2 >= decel - 1e-9 && cmd.vref_mps.abs() <= v0 + 0.05 {
+            // The controller's own stop is at least as strong: it goes out as it is.
+            return SupervisorReason::None;
+        }
+        cmd.vref_mps = 0.0;
+        cmd.brake_demand_mps2 = decel;
+        cmd.mode = ActuationMode::SupervisorStop;
+        self.state.active = reason;
+        self.state.stop_decel_mps2 = decel;
+        reason
+    }
+
+    /// Samples the trajectory the truck will drive under `cmd` over `horizon` seconds.
+    fn build_trajectory(&mut self, inp: &SupervisorInput<'_>, cmd: &Actuation, horizon: f64) {
+        let n = ((horizon / SAMPLE_S).ceil() as usize + 1).min(MAX_SAMPLES);
+        let pred = inp.prediction;
+        let h = inp.mpc_step_s;
+        if pred.len() >= 2 && h > 0.0 {
+            // The MPC's prediction, interpolated; beyond its end, straight on at its last speed.
+            let mut s = 0.0;
+            let mut prev = (inp.x, inp.y);
+            for k in 0..n {
+                let t = k as f64 * SAMPLE_S;
+                let f = t / h;
+                let i = (f.floor() as usize).min(pred.len() - 1);
+                let (x, y, heading) = if i + 1 < pred.len() {
+                    let a = &pred[i];
+                    let b = &pred[i + 1];
+                    let w = f - i as f64;
+                    let dh = ipc_types::geometry::wrap_angle(b.heading - a.heading);
+                    (
+                        a.x + w * (b.x - a.x),
+                        a.y + w * (b.y - a.y),
+                        a.heading + w * dh,
+                    )
+                } else {
+                    let a = &pred[pred.len() - 1];
+                    let dt = t - (pred.len() - 1) as f64 * h;
+                    let (sn, cs) = a.heading.sin_cos();
+                    (a.x + a.speed * cs * dt, a.y + a.speed * sn * dt, a.heading)
+                };
+                s += (x - prev.0).hypot(y - prev.1);
+                prev = (x, y);
+                self.samples[k] = Sample::new(t, s, x, y, heading);
+            }
+            self.n_samples = n;
+            return;
+        }
+        // No prediction: along the followed path ahead (the baseline follows it), at the speed
+        // the command gives (towards vRef at the powertrain's rate, or braking), up to the end
+        // of the current segment (a cusp or the goal, where the truck stops).
+        let mut v = inp.speed.abs();
+        let vref = cmd.vref_mps.abs();
+        let brake = cmd.brake_demand_mps2.max(0.0);
+        let path = inp.path;
+        let usable = path.valid && path.len() >= 2;
+        let (mut i, end) = if usable {
+            let i = path.nearest.min(path.len() - 1);
+            (i, path.segment_end(i))
+        } else {
+            (0, 0)
+        };
+        let s0 = if usable { path.s[i] } else { 0.0 };
+        let mut s = 0.0;
+        for k in 0..n {
+            let t = k as f64 * SAMPLE_S;
+            let (x, y, heading) = if usable {
+                while i < end && path.s[i + 1] - s0 <= s {
+                    i += 1;
+                }
+                if i >= end {
+                    let q = path.point(end);
+                    (q.x, q.y, q.heading)
+                } else {
+                    let a = path.point(i);
+                    let b = path.point(i + 1);
+                    let ds = (path.s[i + 1] - path.s[i]).max(1e-9);
+                    let w = ((s - (path.s[i] - s0)) / ds).clamp(0.0, 1.0);
+                    let dh = ipc_types::geometry::wrap_angle(b.heading - a.heading);
+                    (
+                        a.x + w * (b.x - a.x),
+                        a.y + w * (b.y - a.y),
+                        a.heading + w * dh,
+                    )
+                }
+            } else {
+                // No path either: straight on along the heading.
+                let (sn, cs) = inp.heading.sin_cos();
+                let d = s * inp.speed.signum();
+                (inp.x + d * cs, inp.y + d * sn, inp.heading)
+            };
+            self.samples[k] = Sample::new(t, s, x, y, heading);
+            let a = if brake > 0.0 || vref < v {
+                -(brake.max(0.5))
+            } else {
+                (vref - v).min(1.0)
+            };
+            v = (v + a * SAMPLE_S).max(0.0);
+            s += v * SAMPLE_S;
+        }
+        self.n_samples = n;
+    }
+
+    /// The obstacles that the trajectory can reach within the horizon.
+    fn collect_near(
+        &mut self,
+        inp: &SupervisorInput<'_>,
+        candidates: impl FnOnce(&mut dyn FnMut(f64, f64, f64)),
+    ) {
+        self.near.clear();
+        let travel = self.samples[self.n_samples - 1].s;
+        let horizon = self.samples[self.n_samples - 1].t;
+        let (x0, y0) = (inp.x, inp.y);
+        let reach = travel + self.reach_pad;
+        let mut overflow = false;
+        let mut push = |near: &mut HVec<Near, MAX_NEAR>, o: Near| {
+            if let Err(o) = near.push(o) {
+                overflow = true;
+                // Keep the nearest: replace the farthest when this one is nearer.
+                let (fi, fd) =
+                    near.iter()
+                        .enumerate()
+                        .fold((0, f64::NEG_INFINITY), |acc, (i, n)| {
+                            if n.d > acc.1 {
+                                (i, n.d)
+                            } else {
+                                acc
+                            }
+                        });
+                if o.d < fd {
+                    near[fi] = o;
+                }
+            }
+        };
+        let margin = self.p.static_margin_m;
+        let stat = |x: f64, y: f64, r: f64, kind| Near {
+            x,
+            y,
+            r,
+            d: (x - x0).hypot(y - y0) - r,
+            kind,
+            v: 0.0,
+            heading: 0.0,
+            turn_rate: 0.0,
+            model: MotionModel::ConstantPosition,
+            c0: f64::INFINITY,
+        };
+        for o in inp.map.obstacles() {
+            let n = stat(o.x, o.y, o.radius, SupervisorReason::Static);
+            if n.d <= reach + margin {
+                push(&mut self.near, n);
+            }
+        }
+        {
+            let near = &mut self.near;
+            let map = inp.map;
+            let mut f = |x: f64, y: f64, r: f64| {
+                if !(x.is_finite() && y.is_finite() && r.is_finite()) {
+                    return;
+                }
+                // A candidate that is a mapped obstacle seen again adds nothing.
+                let known = map
+                    .obstacles()
+                    .iter()
+                    .any(|o| (o.x - x).hypot(o.y - y) + r <= o.radius + 0.2);
+                let n = stat(x, y, r, SupervisorReason::Candidate);
+                if !known && n.d <= reach + margin {
+                    push(near, n);
+                }
+            };
+            candidates(&mut f);
+        }
+        for t in inp.tracks.tracks() {
+            let travel_obstacle = t.speed.abs() * horizon;
+            let n = Near {
+                x: t.x,
+                y: t.y,
+                r: t.radius,
+                d: (t.x - x0).hypot(t.y - y0) - t.radius,
+                kind: SupervisorReason::Moving,
+                v: t.speed,
+                heading: t.heading,
+                turn_rate: t.turn_rate,
+                model: t.model,
+                c0: f64::INFINITY,
+            };
+            let finite = [t.x, t.y, t.radius, t.speed, t.heading, t.turn_rate]
+                .iter()
+                .all(|v| v.is_finite());
+            if finite && n.d <= reach + travel_obstacle + self.p.moving_margin_m {
+                push(&mut self.near, n);
+            }
+        }
+        if overflow {
+            self.near_overflow += 1;
+        }
+    }
+
+    /// Clearance of sample `k`'s footprint (at time `t` for tracks) to obstacle `o`, minus the
+    /// obstacle kind's margin: negative is a hit.
+    fn clearance(&self, pose: &Sample, t: f64, o: &Near) -> f64 {
+        let (cx, cy) = o.at(t);
+        let margin = if o.kind == SupervisorReason::Moving {
+            self.p.moving_margin_m
+        } else {
+            self.p.static_margin_m
+        };
+        // Far apart (centre of the rectangle to the circle beyond the bounding radius): a
+        // lower bound is enough, and it costs no trigonometry.
+        let fc = &self.footprint;
+        let off = fc.centre_offset();
+        let dx = cx - (pose.x + off * pose.cos);
+        let dy = cy - (pose.y + off * pose.sin);
+        let far = fc.bounding_radius() + o.r + margin + 1.0;
+        let d2 = dx * dx + dy * dy;
+        if d2 > far * far {
+            return d2.sqrt() - fc.bounding_radius() - o.r - margin;
+        }
+        // Footprint::circle_clearance with the sample's sin/cos.
+        let lx = pose.cos * dx + pose.sin * dy;
+        let ly = -pose.sin * dx + pose.cos * dy;
+        let hx = 0.5 * (fc.front_m + fc.rear_m);
+        let qx = lx.abs() - hx;
+        let qy = ly.abs() - fc.half_width_m;
+        let outside = (qx.max(0.0).powi(2) + qy.max(0.0).powi(2)).sqrt();
+        let inside = qx.max(qy).min(0.0);
+        outside + inside - o.r - margin
+    }
+
+    /// A sample hits an obstacle when its margin-reduced clearance `c` is negative and deeper
+    /// than where the truck is now (`c0`): a truck that already stands within the margin (or
+    /// drives out of it) is not stopped there for good.
+    fn is_hit(c: f64, c0: f64) -> bool {
+        c < 0.0 && c < c0 - 0.02
+    }
+
+    /// The first sample of the trajectory that hits something, with the kind it hits.
+    fn first_hit(&mut self) -> Option<(usize, SupervisorReason)> {
+        let p0 = self.samples[0];
+        for i in 0..self.near.len() {
+            let c0 = self.clearance(&p0, 0.0, &self.near[i]);
+            self.near[i].c0 = c0;
+        }
+        let mut min_c = f64::INFINITY;
+        let mut hit = None;
+        'samples: for k in 0..self.n_samples {
+            let p = self.samples[k];
+            for o in &self.near {
+                let c = self.clearance(&p, p.t, o);
+                min_c = min_c.min(c);
+                if Self::is_hit(c, o.c0) {
+                    hit = Some((k, o.kind));
+                    break 'samples;
+                }
+            }
+        }
+        self.state.min_predicted_clearance_m = min_c;
+        hit
+    }
+
+    /// The gentlest deceleration (comfort, half-way, emergency) whose stop along the
+    /// trajectory's geometry keeps clear of every obstacle, the emergency one when none does.
+    fn choose_decel(&self, k_hit: usize, v0: f64) -> f64 {
+        let lo = self.p.comfort_decel_mps2.min(self.max_decel);
+        let hi = self.max_decel;
+        for a in [lo, 0.5 * (lo + hi), hi] {
+            if self.stop_is_clear(a, v0, k_hit) {
+                return a;
+            }
+        }
+        hi
+    }
+
+    /// True when braking at `a` from `v0` (after the command and brake lags) stops before the
+    /// static hit at sample `k_hit` and stays clear of every track on the way.
+    fn stop_is_clear(&self, a: f64, v0: f64, k_hit: usize) -> bool {
+        // Distance to standstill: the lag at v0, then v0² / 2a.
+        let d_stop = v0 * self.lag_s + v0 * v0 / (2.0 * a);
+        // The last sample known clear of everything static.
+        let s_clear = if k_hit == 0 {
+            0.0
+        } else {
+            self.samples[k_hit - 1].s
+        };
+        let static_hit = self.near.iter().any(|o| o.kind != SupervisorReason::Moving)
+            && self.static_hit_before(k_hit + 1);
+        if static_hit && d_stop > s_clear {
+            return false;
+        }
+        // Tracks: walk the stop in time along the geometry.
+        if !self.near.iter().any(|o| o.kind == SupervisorReason::Moving) {
+            return true;
+        }
+        let t_stop = self.lag_s + v0 / a;
+        let mut j = 0;
+        let mut t = 0.0;
+        while t <= t_stop + 1.0 {
+            let s = if t < self.lag_s {
+                v0 * t
+            } else {
+                let tb = (t - self.lag_s).min(v0 / a);
+                v0 * self.lag_s + v0 * tb - 0.5 * a * tb * tb
+            };
+            while j + 1 < self.n_samples && self.samples[j + 1].s <= s {
+                j += 1;
+            }
+            let pose = self.samples[j];
+            for o in self
+                .near
+                .iter()
+                .filter(|o| o.kind == SupervisorReason::Moving)
+            {
+                if Self::is_hit(self.clearance(&pose, t, o), o.c0) {
+                    return false;
+                }
+            }
+            t += SAMPLE_S;
+        }
+        true
+    }
+
+    /// True when some sample before `k_end` hits a static obstacle or candidate.
+    fn static_hit_before(&self, k_end: usize) -> bool {
+        self.samples[..k_end.min(self.n_samples)].iter().any(|p| {
+            self.near
+                .iter()
+                .filter(|o| o.kind != SupervisorReason::Moving)
+                .any(|o| Self::is_hit(self.clearance(p, p.t, o), o.c0))
+        })
+    }
+}

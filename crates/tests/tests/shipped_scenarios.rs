@@ -1,0 +1,52 @@
+//! Every shipped scenario of `config/scenarios/` (issue 15): through the three processes, each
+//! ends as its file says — `no_path*` scenarios with outcome `no_path` (and long before their
+//! `duration_s`), every other one at the goal — with 0 collisions, and the safety supervisor
+//! never intervenes (a healthy run needs no last line of defence). Missing fields fail.
+use tests::*;
+
+fn num(r: &serde_json::Value, path: &[&str]) -> f64 {
+    let mut v = r;
+    for k in path {
+        v = &v[*k];
+    }
+    v.as_f64()
+        .unwrap_or_else(|| panic!("{}: {path:?} missing or not a number", r["scenario"]))
+}
+
+#[test]
+fn every_shipped_scenario_ends_as_intended_without_collision_or_supervisor_stop() {
+    let dir = repo().join("config/scenarios");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|f| f.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 18, "{} scenarios", files.len());
+    let mut problems = Vec::new();
+    for f in &files {
+        let name = f.file_stem().unwrap().to_str().unwrap().to_string();
+        let out = out_dir(&format!("shipped-{name}"));
+        let r = run_report(f, &out);
+        let want = if name.starts_with("no_path") {
+            "no_path"
+        } else {
+            "goal_reached"
+        };
+        let collisions = num(&r, &["collisions"]);
+        let interventions = num(&r, &["controller", "supervisor_interventions"]);
+        let t = num(&r, &["sim_time_s"]);
+        let line = format!(
+            "{name}: {} after {t:.1} s, {collisions} collisions, {interventions} supervisor interventions",
+            r["outcome"]
+        );
+        eprintln!("{line}");
+        if r["outcome"] != want || collisions != 0.0 || interventions != 0.0 {
+            problems.push(line);
+        } else if want == "no_path" && t > 30.0 {
+            problems.push(format!("{line}: no_path should end within the retries"));
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    assert!(problems.is_empty(), "{problems:#?}");
+}

@@ -1,0 +1,296 @@
+//! The safety supervisor (issue 15) against the plant's truck model (2.3): a controller that
+//! drives straight on at 6 m/s into an obstacle it cannot steer around is stopped before it; a
+//! path that grazes an obstacle triggers it, one with room does not; a crosser predicted to run
+//! into the truck's path stops it (its allocation test is `supervisor_alloc.rs`, a binary of its
+//! own so that no other test's thread is counted).
+use controller::baseline::straight_path;
+use controller::mpc::PredictedPoint;
+use controller::path::TrackedPath;
+use controller::supervisor::{Supervisor, SupervisorInput};
+use ipc_types::{
+    Actuation, ActuationMode, MapObstacle, MapSnapshot, MotionModel, PathMsg, Pose,
+    SupervisorReason, Track, TrackList, TruckState,
+};
+use plant_sim::model::{Inputs, Powertrain, TruckModel};
+
+fn params() -> config::Params {
+    config::load_scenario(&tests::scenario("straight"))
+        .unwrap()
+        .params
+}
+
+fn map_with(obstacles: &[(f64, f64, f64)]) -> MapSnapshot {
+    let mut m = MapSnapshot::default();
+    for (i, &(x, y, r)) in obstacles.iter().enumerate() {
+        m.obstacles[i] = MapObstacle {
+            x,
+            y,
+            radius: r,
+            id: i as u32 + 1,
+            hits: 20,
+        };
+    }
+    m.count = obstacles.len() as u32;
+    m
+}
+
+/// What a controller that ignores obstacles predicts: straight on at `v` for 4 s.
+fn straight_prediction(s: &TruckState, v: f64, out: &mut [PredictedPoint; 41]) {
+    let (sn, cs) = s.psi.sin_cos();
+    for (k, p) in out.iter_mut().enumerate() {
+        let d = v * 0.1 * k as f64;
+        *p = PredictedPoint {
+            x: s.x + d * cs,
+            y: s.y + d * sn,
+            heading: s.psi,
+            speed: v,
+        };
+    }
+}
+
+struct Run {
+    min_clearance: f64,
+    final_speed: f64,
+    interventions: u32,
+    first_reason: SupervisorReason,
+    modes_stop: u32,
+}
+
+/// Closes the loop: the truck model of plant-sim (1 ms RK4 steps), a controller that commands
+/// vRef `v` straight on (with its straight prediction), and the supervisor between them, for
+/// `secs` seconds. Perfect state knowledge.
+fn drive_straight_at(
+    p: &config::Params,
+    map: &MapSnapshot,
+    tracks: &TrackList,
+    v: f64,
+    secs: f64,
+) -> Run {
+    let model = TruckModel::new(&p.vehicle);
+    let fp = p.vehicle.footprint();
+    let mut sup = Supervisor::new(p);
+    let mut s = TruckState {
+        v,
+        ..Default::default()
+    };
+    let path = TrackedPath::default();
+    let mut pred = [PredictedPoint::default(); 41];
+    let mut run = Run {
+        min_clearance: f64::INFINITY,
+        final_speed: 0.0,
+        interventions: 0,
+        first_reason: SupervisorReason::None,
+        modes_stop: 0,
+    };
+    let ticks = (secs * 50.0) as usize;
+    let mut now = *tracks;
+    for k in 0..ticks {
+        let t = k as f64 * 0.02;
+        // The tracks as the tracker would report them now (constant velocity).
+        for (tr, t0) in now.tracks.iter_mut().zip(tracks.tracks.iter()) {
+            tr.x = t0.x + t0.speed * t0.heading.cos() * t;
+            tr.y = t0.y + t0.speed * t0.heading.sin() * t;
+        }
+        let tracks = &now;
+        straight_prediction(&s, v, &mut pred);
+        let mut cmd = Actuation {
+            vref_mps: v,
+            ..Default::default()
+        };
+        let inp = SupervisorInput {
+            x: s.x,
+            y: s.y,
+            heading: s.psi,
+            speed: s.v,
+            prediction: &pred,
+            mpc_step_s: 0.1,
+            path: &path,
+            map,
+            tracks,
+        };
+        let r = sup.step(&inp, |_| {}, &mut cmd);
+        if r != SupervisorReason::None {
+            run.modes_stop += 1;
+            assert_eq!(cmd.mode, ActuationMode::SupervisorStop);
+            assert_eq!(cmd.vref_mps, 0.0);
+            if run.first_reason == SupervisorReason::None {
+                run.first_reason = r;
+            }
+        }
+        let u = Inputs {
+            vref: cmd.vref_mps,
+            brake_demand: cmd.brake_demand_mps2,
+            curvature_demand: cmd.curvature_demand_1pm,
+            powertrain: Powertrain::CruiseControl,
+        };
+        for _ in 0..20 {
+            s = model.rk4_step(&s, &u, 0.001);
+            let tt = t + 0.02;
+            for o in map.obstacles() {
+                run.min_clearance = run
+                    .min_clearance
+                    .min(fp.circle_clearance(s.x, s.y, s.psi, o.x, o.y, o.radius));
+            }
+            for tr in tracks.tracks() {
+                let (ox, oy) = (
+                    tr.x + tr.speed * tr.heading.cos() * tt,
+                    tr.y + tr.speed * tr.heading.sin() * tt,
+                );
+                run.min_clearance = run
+                    .min_clearance
+                    .min(fp.circle_clearance(s.x, s.y, s.psi, ox, oy, tr.radius));
+            }
+        }
+    }
+    run.final_speed = s.v;
+    run.interventions = sup.state().interventions;
+    run
+}
+
+#[test]
+fn a_truck_at_6_mps_towards_a_wall_it_cannot_steer_around_stops_before_it() {
+    let p = params();
+    // A 6 m obstacle centred on the lane, its near edge 20 m ahead of the rear axle (about
+    // 16 m ahead of the front bumper): no steering gets round it at 6 m/s.
+    let map = map_with(&[(26.0, 0.0, 6.0)]);
+    let run = drive_straight_at(&p, &map, &TrackList::default(), 6.0, 12.0);
+    assert!(
+        run.min_clearance > 0.0,
+        "hit the obstacle: clearance {:.3} m",
+        run.min_clearance
+    );
+    assert!(run.final_speed.abs() < 0.1, "speed {}", run.final_speed);
+    assert_eq!(run.interventions, 1, "one stop, held to standstill");
+    assert_eq!(run.first_reason, SupervisorReason::Static);
+    // It started braking within its horizon (the time to stop at the comfort deceleration
+    // plus lags and 0.5 s: 2.8 s, 17 m at 6 m/s), not when the obstacle first came in sight:
+    // it stops about 9 m short.
+    assert!(
+        run.min_clearance < 17.0,
+        "stopped {:.2} m short",
+        run.min_clearance
+    );
+}
+
+#[test]
+fn the_same_drive_without_the_supervisor_hits_the_obstacle() {
+    // The test above is not passing by accident: switched off, the same run collides.
+    let mut p = params();
+    p.controller.supervisor.enabled = false;
+    let map = map_with(&[(26.0, 0.0, 6.0)]);
+    let run = drive_straight_at(&p, &map, &TrackList::default(), 6.0, 12.0);
+    assert!(run.min_clearance < 0.0, "clearance {}", run.min_clearance);
+    assert_eq!(run.interventions, 0);
+    assert_eq!(run.modes_stop, 0);
+}
+
+#[test]
+fn a_crosser_predicted_to_run_into_the_truck_stops_it_before_the_conflict() {
+    let p = params();
+    // A 1 m crosser coming from the left at 3 m/s, on a course to meet the truck's front
+    // about 5 s from now.
+    let mut tracks = TrackList::default();
+    tracks.tracks[0] = Track {
+        x: 34.0,
+        y: 15.0,
+        heading: -std::f64::consts::FRAC_PI_2,
+        speed: 3.0,
+        turn_rate: 0.0,
+        radius: 1.0,
+        age_s: 2.0,
+        id: 1,
+        model: MotionModel::ConstantVelocity,
+    };
+    tracks.count = 1;
+    let run = drive_straight_at(&p, &MapSnapshot::default(), &tracks, 6.0, 12.0);
+    assert!(run.interventions >= 1);
+    assert_eq!(run.first_reason, SupervisorReason::Moving);
+    assert!(
+        run.min_clearance > 0.0,
+        "clearance {:.3} m",
+        run.min_clearance
+    );
+}
+
+/// The supervisor's verdict, with no prediction (the baseline's case: the followed path ahead),
+/// for a truck at 5 m/s on a straight path along y = 0 with one obstacle whose footprint
+/// clearance from the path is `clearance` m, 12 m ahead.
+fn path_verdict(clearance: f64) -> SupervisorReason {
+    let p = params();
+    let hw = p.vehicle.footprint().half_width_m;
+    let r = 1.5;
+    let map = map_with(&[(14.0, hw + clearance + r, r)]);
+    let mut msg: Box<PathMsg> = Box::default();
+    let start = Pose {
+        x: 0.0,
+        y: 0.0,
+        heading: 0.0,
+        speed: 5.0,
+    };
+    let goal = Pose { x: 80.0, ..start };
+    straight_path(&start, &goal, 5.0, 0.5, &mut msg);
+    let mut path = TrackedPath::default();
+    path.install(&msg);
+    let mut sup = Supervisor::new(&p);
+    let mut cmd = Actuation {
+        vref_mps: 5.0,
+        ..Default::default()
+    };
+    let inp = SupervisorInput {
+        x: 0.0,
+        y: 0.0,
+        heading: 0.0,
+        speed: 5.0,
+        prediction: &[],
+        mpc_step_s: 0.1,
+        path: &path,
+        map: &map,
+        tracks: &TrackList::default(),
+    };
+    sup.step(&inp, |_| {}, &mut cmd)
+}
+
+#[test]
+fn a_path_that_grazes_an_obstacle_triggers_it_and_one_with_room_does_not() {
+    assert_eq!(path_verdict(0.05), SupervisorReason::Static);
+    assert_eq!(path_verdict(-0.2), SupervisorReason::Static);
+    assert_eq!(path_verdict(0.3), SupervisorReason::None);
+    assert_eq!(path_verdict(1.0), SupervisorReason::None);
+}
+
+#[test]
+fn unconfirmed_candidates_count_as_obstacles() {
+    let p = params();
+    let mut sup = Supervisor::new(&p);
+    let s = TruckState {
+        v: 6.0,
+        ..Default::default()
+    };
+    let mut pred = [PredictedPoint::default(); 41];
+    straight_prediction(&s, 6.0, &mut pred);
+    let path = TrackedPath::default();
+    let map = MapSnapshot::default();
+    let tracks = TrackList::default();
+    let inp = SupervisorInput {
+        x: 0.0,
+        y: 0.0,
+        heading: 0.0,
+        speed: 6.0,
+        prediction: &pred,
+        mpc_step_s: 0.1,
+        path: &path,
+        map: &map,
+        tracks: &tracks,
+    };
+    let mut cmd = Actuation::default();
+    assert_eq!(
+        sup.step(&inp, |f| f(14.0, 0.5, 1.0), &mut cmd),
+        SupervisorReason::Candidate
+    );
+    let mut sup = Supervisor::new(&p);
+    let mut cmd = Actuation::default();
+    assert_eq!(
+        sup.step(&inp, |f| f(14.0, 8.0, 1.0), &mut cmd),
+        SupervisorReason::None
+    );
+}
