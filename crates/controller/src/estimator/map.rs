@@ -23,15 +23,27 @@
 //!   new version every obstacle's published values catch up with its refinement. So the same
 //!   version always means the same content, and the planner is not asked to replan on every
 //!   small refinement;
-//! - **no duplicates**: a candidate that overlaps a mapped obstacle (centre distance under half
-//!   the sum of the radii, at least [`DUPLICATE_MIN_DISTANCE_M`]) is merged into it instead.
+//! - **one detection per object and scan**: the radar reports each object once per scan
+//!   (an object list), so a mapped obstacle takes at most one detection of a scan, the closest
+//!   one ([`MapBuilder::associate`]); a second one in its gate is another object;
+//! - **no duplicates, and overlapping obstacles stay apart**: a confirmed candidate is a
+//!   duplicate of a mapped obstacle when their centres are closer than half the sum of the
+//!   radii (at least [`DUPLICATE_MIN_DISTANCE_M`]), their radii agree within the radius gate,
+//!   and they were not both detected in [`CO_OBSERVED_MIN_SCANS`] of the same scans. Then it
+//!   is merged, and the merged circle grows to contain both circles (a merge never shrinks
+//!   the occupied area). A small circle nested in or overlapping a big one, or two circles
+//!   across each other, are reported side by side in every scan: they enter as separate
+//!   obstacles, so the map's union covers each of them. (Merging them, as the map once did,
+//!   averaged their centres and radii: a 6 m circle with a 1.5 m one nested in it became one
+//!   3.75 m circle, whose radius then failed both objects' radius gates, so every later
+//!   candidate of either merged into it again.)
 //!
 //! Capacities are fixed ([`MAX_MAP_OBSTACLES`], [`MAX_MAP_CANDIDATES`]); a candidate that cannot
 //! be entered because the map is full is counted once in `MapSnapshot::overflow`.
 
 use super::radar::GlobalDetection;
 use config::estimator::MapParams;
-use ipc_types::{MapObstacle, MapSnapshot, MAX_MAP_OBSTACLES};
+use ipc_types::{MapObstacle, MapSnapshot, MAX_MAP_OBSTACLES, MAX_RADAR_DETECTIONS};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 
 /// Candidates (tentative obstacles) the map generator keeps.
@@ -46,6 +58,12 @@ pub const MAP_CENTRE_STD_FLOOR_M: f64 = 0.3;
 pub const DUPLICATE_MIN_DISTANCE_M: f64 = 1.0;
 /// χ² quantile (2 dof, 99.9 %) of the motion-fit significance test.
 const MOTION_CHI2: f64 = 13.82;
+/// Scans in which a candidate and a mapped obstacle both had a detection, from which on they
+/// are two objects (the radar reports an object once per scan). Two, so that one clutter
+/// detection beside a mapped obstacle does not make a duplicate.
+pub const CO_OBSERVED_MIN_SCANS: usize = 2;
+/// Association times a mapped obstacle remembers (compared with a candidate's).
+const ENTRY_HISTORY: usize = CANDIDATE_HISTORY;
 
 /// Information-weighted running average of centre detections: `Λ = Σ C_i⁻¹`, `η = Σ C_i⁻¹ z_i`,
 /// mean `Λ⁻¹ η`. Each detection counts with its own covariance, so the precise range
@@ -320,30 +338,88 @@ struct Entry {
     info: Info,
     radius_sum: f64,
     hits: u32,
-    // Cached `info.mean()` and radius (the gate reads them for every detection).
+    // Cached `info.mean()` and mean reported radius (the gate reads them for every detection).
     cx: f64,
     cy: f64,
     r: f64,
+    // Margin added to `r` so that the circle still contains every circle merged into it
+    // ([`Entry::merge`]); 0 for an obstacle that was never merged.
+    cover: f64,
+    // Scan times of the last [`ENTRY_HISTORY`] associated detections (ring; NaN = empty): a
+    // candidate detected in the same scans is another object.
+    seen: [f64; ENTRY_HISTORY],
+    seen_head: usize,
     // Published.
     published: MapObstacle,
 }
 
 impl Entry {
+    fn new(info: &Info, radius_sum: f64, hits: u32, times: &[f64], id: u32) -> Self {
+        let mut e = Entry {
+            info: *info,
+            radius_sum,
+            hits,
+            seen: [f64::NAN; ENTRY_HISTORY],
+            ..Default::default()
+        };
+        e.refresh();
+        for &t in times {
+            e.saw(t);
+        }
+        e.published = MapObstacle {
+            x: e.cx,
+            y: e.cy,
+            radius: e.r,
+            id,
+            hits,
+        };
+        e
+    }
     fn centre(&self) -> (f64, f64) {
         (self.cx, self.cy)
     }
+    /// Radius of the mapped circle: the mean reported radius plus the merge margin.
     fn radius(&self) -> f64 {
-        self.r
+        self.r + self.cover
     }
     fn refresh(&mut self) {
         (self.cx, self.cy) = self.info.mean();
         self.r = self.radius_sum / self.hits.max(1) as f64;
     }
-    fn absorb(&mut self, info: &Info, radius: f64, n: u32) {
+    fn saw(&mut self, t: f64) {
+        self.seen[self.seen_head] = t;
+        self.seen_head = (self.seen_head + 1) % ENTRY_HISTORY;
+    }
+    /// True when the last associated detection came from the scan at `t`.
+    fn seen_at(&self, t: f64) -> bool {
+        self.seen[(self.seen_head + ENTRY_HISTORY - 1) % ENTRY_HISTORY] == t
+    }
+    /// Scans of `times` in which this obstacle had a detection too.
+    fn co_observed(&self, times: &[f64]) -> usize {
+        times.iter().filter(|t| self.seen.contains(t)).count()
+    }
+    /// Refines with one detection.
+    fn absorb(&mut self, info: &Info, radius: f64, t: f64) {
+        self.info.merge(info);
+        self.radius_sum += radius;
+        self.hits += 1;
+        self.refresh();
+        self.saw(t);
+    }
+    /// Merges a duplicate observed as `info` (`n` detections, mean radius `radius`): the
+    /// centre and radius estimates pool both, and the mapped circle grows (`cover`) until it
+    /// contains both the circle it was and the duplicate's, so a merge never uncovers
+    /// anything either of them covered.
+    fn merge(&mut self, info: &Info, radius: f64, n: u32) {
+        let (ox, oy, or) = (self.cx, self.cy, self.radius());
+        let (dx, dy) = info.mean();
         self.info.merge(info);
         self.radius_sum += radius * n as f64;
         self.hits += n;
         self.refresh();
+        let need = ((self.cx - ox).hypot(self.cy - oy) + or)
+            .max((self.cx - dx).hypot(self.cy - dy) + radius);
+        self.cover = (need - self.r).max(0.0);
     }
 }
 
@@ -479,8 +555,68 @@ impl MapBuilder {
         self.candidates.iter().filter(|c| c.active).count()
     }
 
-    /// The best mapped obstacle for `g`: `(index, squared Mahalanobis distance)`.
+    /// The best mapped obstacle for `g` among those without a detection from `g`'s scan yet
+    /// (the radar reports each object once per scan, so a second detection in the same scan
+    /// is another object): `(index, squared Mahalanobis distance)`.
     pub fn gate(&self, g: &GlobalDetection) -> Option<(usize, f64)> {
+        self.gate_except(g, |i| self.entries[i].seen_at(g.t_s))
+    }
+
+    /// Associates a whole scan: `out[i]` is the mapped obstacle for `dets[i]` (`None` for a
+    /// missing or moving detection, or none in the gate). Each obstacle takes at most one
+    /// detection, the one closest to it (squared Mahalanobis distance, ties to the earlier
+    /// detection); the others try their next best. A small circle nested in a big one of a
+    /// similar size passes the big one's gate, and the first-come order (nearest range
+    /// first) would give it the big one's entry.
+    ///
+    /// At most `dets.len()` rounds of `dets.len()` gates; no allocation.
+    pub fn associate(&self, dets: &[Option<GlobalDetection>], out: &mut [Option<(usize, f64)>]) {
+        let n = dets.len().min(out.len()).min(MAX_RADAR_DETECTIONS);
+        let mut taken = [false; MAX_MAP_OBSTACLES];
+        let mut done = [false; MAX_RADAR_DETECTIONS];
+        for o in out[..n].iter_mut() {
+            *o = None;
+        }
+        loop {
+            // (detection, d²) claiming each obstacle this round.
+            let mut claim: [Option<(usize, f64)>; MAX_MAP_OBSTACLES] = [None; MAX_MAP_OBSTACLES];
+            let mut any = false;
+            for i in 0..n {
+                if done[i] {
+                    continue;
+                }
+                let Some(g) = dets[i].filter(|g| !g.moving) else {
+                    done[i] = true;
+                    continue;
+                };
+                match self.gate_except(&g, |k| taken[k] || self.entries[k].seen_at(g.t_s)) {
+                    None => done[i] = true,
+                    Some((k, d2)) => {
+                        if claim[k].is_none_or(|(_, b)| d2 < b) {
+                            claim[k] = Some((i, d2));
+                            any = true;
+                        }
+                    }
+                }
+            }
+            if !any {
+                return;
+            }
+            for (k, c) in claim.iter().enumerate().take(self.count) {
+                if let Some((i, d2)) = *c {
+                    out[i] = Some((k, d2));
+                    done[i] = true;
+                    taken[k] = true;
+                }
+            }
+        }
+    }
+
+    fn gate_except(
+        &self,
+        g: &GlobalDetection,
+        skip: impl Fn(usize) -> bool,
+    ) -> Option<(usize, f64)> {
         let floor = MAP_CENTRE_STD_FLOOR_M * MAP_CENTRE_STD_FLOOR_M;
         let mut best: Option<(usize, f64)> = None;
         // The same S for every mapped obstacle: the obstacle term is the fixed floor.
@@ -489,6 +625,9 @@ impl MapBuilder {
         let (s00, s01, s11) = (si[(0, 0)], si[(0, 1)], si[(1, 1)]);
         let gate_max2 = self.p.gate_max_m * self.p.gate_max_m;
         for (i, e) in self.entries[..self.count].iter().enumerate() {
+            if skip(i) {
+                continue;
+            }
             let dx = g.x - e.cx;
             let dy = g.y - e.cy;
             let dist2 = dx * dx + dy * dy;
@@ -518,7 +657,7 @@ impl MapBuilder {
         }
         let mut info = Info::default();
         info.add(g.x, g.y, &g.cov);
-        self.entries[i].absorb(&info, g.radius, 1);
+        self.entries[i].absorb(&info, g.radius, g.t_s);
         self.counters.associated += 1;
         self.republish_if_moved(i);
     }
@@ -540,14 +679,16 @@ impl MapBuilder {
         for e in self.entries[..self.count].iter_mut() {
             e.published.x = e.cx;
             e.published.y = e.cy;
-            e.published.radius = e.r;
+            e.published.radius = e.radius();
             e.published.hits = e.hits;
         }
         self.version = self.version.wrapping_add(1);
     }
 
     /// Enters a static obstacle that the tracker hands back ([`super::tracker::StandingTrack`]):
-    /// merged into a mapped obstacle it overlaps, else a new entry (a new version). Counted in
+    /// merged into a mapped obstacle it duplicates ([`MapBuilder::duplicate_of`]; the
+    /// track's detections went to the track, so only position and size can tell), else a new
+    /// entry (a new version). Counted in
     /// `MapCounters::from_tracker`; a full map counts an overflow.
     pub fn enter_standing(&mut self, x: f64, y: f64, cov: &Matrix2<f64>, radius: f64, hits: u32) {
         if !(x.is_finite() && y.is_finite() && radius.is_finite() && radius >= 0.0) {
@@ -558,37 +699,24 @@ impl MapBuilder {
         let mut info = Info::default();
         info.add(x, y, cov);
         self.counters.from_tracker += 1;
-        if !self.enter(&info, radius * hits as f64, hits) {
+        if !self.enter(&info, radius * hits as f64, hits, &[]) {
             self.counters.map_overflow += 1;
         }
     }
 
     /// Enters a static obstacle observed as `info` with `hits` detections whose radii sum to
-    /// `radius_sum`: merged into a mapped obstacle it overlaps, else a new entry (a new
+    /// `radius_sum`, at the scan times `times` (its last ones; empty when unknown): merged into
+    /// a mapped obstacle it duplicates (grown to contain both), else a new entry (a new
     /// version). False when the map is full (nothing changed, nothing counted).
-    fn enter(&mut self, info: &Info, radius_sum: f64, hits: u32) -> bool {
+    fn enter(&mut self, info: &Info, radius_sum: f64, hits: u32, times: &[f64]) -> bool {
         let (x, y) = info.mean();
         let r = radius_sum / hits as f64;
-        if let Some(di) = self.duplicate_of(x, y, r) {
-            self.entries[di].absorb(info, r, hits);
+        if let Some(di) = self.duplicate_of(x, y, r, times) {
+            self.entries[di].merge(info, r, hits);
             self.counters.merged += 1;
             self.republish_if_moved(di);
         } else if self.count < MAX_MAP_OBSTACLES {
-            self.entries[self.count] = Entry {
-                info: *info,
-                radius_sum,
-                hits,
-                cx: x,
-                cy: y,
-                r,
-                published: MapObstacle {
-                    x,
-                    y,
-                    radius: r,
-                    id: self.next_id,
-                    hits,
-                },
-            };
+            self.entries[self.count] = Entry::new(info, radius_sum, hits, times, self.next_id);
             self.next_id += 1;
             self.count += 1;
             self.bump_version();
@@ -675,7 +803,11 @@ impl MapBuilder {
                     || (c.hits >= self.p.confirm_hits
                         && c.last_t - c.first_t >= self.p.confirm_min_age_s));
             if static_ok {
-                if self.enter(&c.info, c.radius_sum, c.hits) {
+                let mut times = [0.0; CANDIDATE_HISTORY];
+                for (t, h) in times.iter_mut().zip(&c.hist[..c.len]) {
+                    *t = h[0];
+                }
+                if self.enter(&c.info, c.radius_sum, c.hits, &times[..c.len]) {
                     self.candidates[ci].active = false;
                 } else if !c.overflowed {
                     // Kept (so its detections do not start new candidates), counted once.
@@ -687,11 +819,29 @@ impl MapBuilder {
         handed
     }
 
-    fn duplicate_of(&self, x: f64, y: f64, r: f64) -> Option<usize> {
-        self.entries[..self.count].iter().position(|e| {
+    /// The mapped obstacle that a confirmed candidate at `(x, y)` with mean radius `r`,
+    /// detected at the scan times `times`, is the same object as (the nearest of them): their
+    /// centres closer than half the sum of their radii (at least
+    /// [`DUPLICATE_MIN_DISTANCE_M`]), their reported radii in the association's radius gate,
+    /// and not both detected in [`CO_OBSERVED_MIN_SCANS`] of the same scans. Overlapping or
+    /// nested circles the radar reports side by side are two objects and stay two entries:
+    /// merging them would average their centres and radii and uncover both.
+    fn duplicate_of(&self, x: f64, y: f64, r: f64, times: &[f64]) -> Option<usize> {
+        let mut best: Option<(usize, f64)> = None;
+        for (i, e) in self.entries[..self.count].iter().enumerate() {
             let (cx, cy) = e.centre();
-            (x - cx).hypot(y - cy) < (0.5 * (r + e.radius())).max(DUPLICATE_MIN_DISTANCE_M)
-        })
+            let d = (x - cx).hypot(y - cy);
+            let close = d < (0.5 * (r + e.r)).max(DUPLICATE_MIN_DISTANCE_M);
+            let same_size = (r - e.r).abs() <= self.p.radius_gate_m.max(0.25 * r.max(e.r));
+            if close
+                && same_size
+                && e.co_observed(times) < CO_OBSERVED_MIN_SCANS
+                && best.is_none_or(|(_, b)| d < b)
+            {
+                best = Some((i, d));
+            }
+        }
+        best.map(|(i, _)| i)
     }
 
     /// Writes the published map.
@@ -932,6 +1082,271 @@ mod tests {
             for b in a + 1..o.len() {
                 assert!((o[a].x - o[b].x).hypot(o[a].y - o[b].y) > 5.0);
             }
+        }
+    }
+}
+
+/// Overlapping and nested obstacles (issue 15): the radar reports each object of the field
+/// in every scan (an object list, one detection per object, ordered nearest first), so two
+/// circles that overlap give two detections per scan with their own centres and radii. The
+/// map must keep what the radar saw covered: the union of the mapped circles contains every
+/// true circle (up to the radar's noise), and no merge shrinks a mapped circle.
+#[cfg(test)]
+mod overlap_tests {
+    use super::*;
+
+    /// Noise of the simulated detections: centre σ per axis, radius σ [m].
+    const CENTRE_STD_M: f64 = 0.1;
+    const RADIUS_STD_M: f64 = 0.1;
+    /// Coverage tolerance: a little more than the noise of an averaged centre and radius.
+    const COVER_TOL_M: f64 = 0.15;
+
+    /// Deterministic Gaussian noise (splitmix64 + Box-Muller).
+    struct Noise(u64);
+    impl Noise {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+        fn normal(&mut self, std: f64) -> f64 {
+            let (u1, u2) = (self.uniform(), self.uniform());
+            std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        }
+    }
+
+    fn builder() -> MapBuilder {
+        let d = crate::estimator::tests_support::defaults();
+        let e = &d.controller.estimator;
+        MapBuilder::new(
+            &e.map,
+            e.tracker.confirm_hits,
+            e.tracker.moving_speed_min_mps,
+        )
+        .unwrap()
+    }
+
+    fn det(t: f64, x: f64, y: f64, r: f64) -> GlobalDetection {
+        let v = CENTRE_STD_M * CENTRE_STD_M;
+        GlobalDetection {
+            t_s: t,
+            x,
+            y,
+            cov: Matrix2::new(v, 0.0, 0.0, v),
+            cov_sensor: Matrix2::new(v, 0.0, 0.0, v),
+            radius: r,
+            range_rate: 0.0,
+            range_rate_var: 0.01,
+            range_rate_residual: 0.0,
+            moving: false,
+            radar_x: 0.0,
+            radar_y: 0.0,
+            radar_vx: 0.0,
+            radar_vy: 0.0,
+        }
+    }
+
+    /// One radar scan of `truth` (x, y, r) from a radar at the origin, as the estimator feeds
+    /// the map: every object once, nearest point first, each detection associated with a mapped
+    /// obstacle or given to the candidates, then the end of the scan.
+    fn scan(m: &mut MapBuilder, t: f64, truth: &[(f64, f64, f64)], noise: &mut Noise) {
+        let mut dets = [None; 8];
+        for (slot, &(x, y, r)) in dets.iter_mut().zip(truth) {
+            *slot = Some(det(
+                t,
+                x + noise.normal(CENTRE_STD_M),
+                y + noise.normal(CENTRE_STD_M),
+                r + noise.normal(RADIUS_STD_M),
+            ));
+        }
+        let n = truth.len();
+        dets[..n].sort_by(|a, b| {
+            let range = |g: &Option<GlobalDetection>| {
+                let g = g.unwrap();
+                g.x.hypot(g.y) - g.radius
+            };
+            range(a).total_cmp(&range(b))
+        });
+        let mut choice = [None; 8];
+        m.associate(&dets[..n], &mut choice[..n]);
+        for (g, c) in dets[..n].iter().zip(choice) {
+            let g = g.as_ref().unwrap();
+            match c {
+                Some((i, _)) => m.absorb(i, g),
+                None => m.add_to_candidates(g),
+            }
+        }
+        let mut buf = [CandidateFit::default(); 4];
+        m.end_scan(t, &mut buf);
+    }
+
+    /// Largest distance by which a sample point of a true circle (its centre and rings at
+    /// half and full radius) lies outside every mapped circle.
+    fn uncovered(mapped: &[MapObstacle], truth: &[(f64, f64, f64)]) -> f64 {
+        let mut worst: f64 = f64::NEG_INFINITY;
+        for &(x, y, r) in truth {
+            for ring in [0.0, 0.5, 1.0] {
+                for k in 0..36 {
+                    let a = k as f64 * std::f64::consts::TAU / 36.0;
+                    let (px, py) = (x + ring * r * a.cos(), y + ring * r * a.sin());
+                    let out = mapped
+                        .iter()
+                        .map(|o| (px - o.x).hypot(py - o.y) - o.radius)
+                        .fold(f64::INFINITY, f64::min);
+                    worst = worst.max(out);
+                }
+            }
+        }
+        worst
+    }
+
+    /// How far the circle `(x, y, r)` sticks out of the circle `o`: ≤ 0 when it is inside.
+    fn outside(x: f64, y: f64, r: f64, o: (f64, f64, f64)) -> f64 {
+        (x - o.0).hypot(y - o.1) + r - o.2
+    }
+
+    /// Scans `truth` for `duration_s` at 20 Hz. After every scan that merged a candidate, each
+    /// mapped circle (refined and published) must contain its circle from before the scan,
+    /// up to the refinement of one scan. Returns the final snapshot.
+    fn run(truth: &[(f64, f64, f64)], duration_s: f64, seed: u64) -> (MapBuilder, MapSnapshot) {
+        let mut m = builder();
+        let mut noise = Noise(seed);
+        let mut snap = MapSnapshot::default();
+        let mut before = MapSnapshot::default();
+        let mut refined_before = [(0.0, 0.0, 0.0); MAX_MAP_OBSTACLES];
+        let scans = (duration_s / 0.05) as u32;
+        for k in 0..scans {
+            let t = k as f64 * 0.05;
+            let merged = m.counters().merged;
+            m.snapshot(&mut before);
+            for (i, slot) in refined_before.iter_mut().enumerate().take(m.len()) {
+                *slot = m.refined(i).unwrap();
+            }
+            let n_before = m.len();
+            scan(&mut m, t, truth, &mut noise);
+            m.snapshot(&mut snap);
+            if m.counters().merged == merged {
+                continue;
+            }
+            for (i, &(x, y, r)) in refined_before.iter().enumerate().take(n_before) {
+                let now = m.refined(i).unwrap();
+                let out = outside(x, y, r, now);
+                assert!(
+                    out <= 0.05,
+                    "scan {k}: merge shrank refined obstacle {i} from {:?} to {now:?}",
+                    (x, y, r)
+                );
+            }
+            for o in before.obstacles() {
+                let now = snap.obstacles().iter().find(|p| p.id == o.id).unwrap();
+                let out = outside(o.x, o.y, o.radius, (now.x, now.y, now.radius));
+                assert!(
+                    out <= 0.05,
+                    "scan {k}: merge shrank published obstacle {o:?} to {now:?}"
+                );
+            }
+        }
+        (m, snap)
+    }
+
+    fn assert_covered(truth: &[(f64, f64, f64)], seed: u64) {
+        let (m, snap) = run(truth, 10.0, seed);
+        let mapped = snap.obstacles();
+        let worst = uncovered(mapped, truth);
+        assert!(
+            worst <= COVER_TOL_M,
+            "seed {seed}: a true circle sticks {worst:.2} m out of the map\n truth {truth:?}\n \
+             map {mapped:?}\n counters {:?}",
+            m.counters()
+        );
+        // Each true circle has its own entry (the map is faithful: a nested circle is not
+        // folded into its neighbour), and none twice.
+        assert_eq!(mapped.len(), truth.len(), "seed {seed}: map {mapped:?}");
+        for &(x, y, _) in truth {
+            let near = mapped
+                .iter()
+                .filter(|o| (o.x - x).hypot(o.y - y) < 0.5)
+                .count();
+            assert_eq!(near, 1, "seed {seed}: ({x}, {y}) in map {mapped:?}");
+        }
+    }
+
+    #[test]
+    fn small_circle_nested_inside_a_big_one_stays_covered() {
+        for seed in 1..=5 {
+            // Fully inside: centre 2.2 m from the big one's, 1.5 m radius (reaches 3.7 of 6).
+            assert_covered(&[(40.0, 0.0, 6.0), (42.0, -1.0, 1.5)], seed);
+        }
+    }
+
+    #[test]
+    fn small_circle_across_the_edge_of_a_big_one_stays_covered() {
+        for seed in 1..=5 {
+            // Across the edge: 4.2 m from the big centre, radius 3 (1.2 m outside the 6 m one).
+            assert_covered(&[(40.0, 0.0, 6.0), (40.0, -4.2, 3.0)], seed);
+        }
+    }
+
+    #[test]
+    fn two_circles_overlapping_across_each_other_stay_covered() {
+        for seed in 1..=5 {
+            // Similar radii (within the radius gate), centres 2.6 m apart.
+            assert_covered(&[(40.0, 0.0, 3.0), (41.5, -2.1, 2.5)], seed);
+        }
+    }
+
+    #[test]
+    fn a_duplicate_of_the_same_object_is_merged_and_the_merge_covers_both() {
+        // A 2 m circle mapped from (30, 5); then its detections jump 1.6 m (a pose jump; out of
+        // the association gate), so they start a candidate that is never detected in the same
+        // scan as the mapped obstacle: the same object, merged, and the mapped circle grows to
+        // contain both positions.
+        let mut m = builder();
+        let mut noise = Noise(7);
+        let mut t = 0.0;
+        for _ in 0..60 {
+            scan(&mut m, t, &[(30.0, 5.0, 2.0)], &mut noise);
+            t += 0.05;
+        }
+        assert_eq!((m.len(), m.counters().merged), (1, 0));
+        for _ in 0..60 {
+            scan(&mut m, t, &[(31.6, 5.0, 2.0)], &mut noise);
+            t += 0.05;
+        }
+        assert_eq!(m.len(), 1);
+        assert!(m.counters().merged >= 1, "{:?}", m.counters());
+        let mut snap = MapSnapshot::default();
+        m.snapshot(&mut snap);
+        let o = snap.obstacles()[0];
+        for (x, y) in [(30.0, 5.0), (31.6, 5.0)] {
+            let out = outside(x, y, 2.0, (o.x, o.y, o.radius));
+            assert!(
+                out <= COVER_TOL_M,
+                "({x}, {y}) sticks {out:.2} m out of {o:?}"
+            );
+        }
+        // A standing track handed back by the tracker at the first position is the same
+        // object again: merged, not a duplicate, and still covered.
+        m.enter_standing(30.0, 5.0, &(Matrix2::identity() * 0.01), 2.0, 40);
+        assert_eq!(m.len(), 1);
+        m.snapshot(&mut snap);
+        let o = snap.obstacles()[0];
+        assert!(outside(30.0, 5.0, 2.0, (o.x, o.y, o.radius)) <= COVER_TOL_M);
+        // One of a clearly different size beside it is another object.
+        m.enter_standing(31.0, 5.0, &(Matrix2::identity() * 0.01), 0.5, 40);
+        assert_eq!(m.len(), 2);
+    }
+
+    #[test]
+    fn cluster_of_three_stays_covered() {
+        for seed in 1..=5 {
+            assert_covered(
+                &[(50.0, 0.0, 4.0), (53.0, 2.0, 3.0), (52.0, -2.5, 2.5)],
+                seed,
+            );
         }
     }
 }

@@ -194,6 +194,8 @@ pub struct Estimator {
     handover: [CandidateFit; MAX_MAP_CANDIDATES],
     dets: [Option<GlobalDetection>; MAX_RADAR_DETECTIONS],
     odets: [Option<GlobalDetection>; MAX_RADAR_DETECTIONS],
+    /// The scan's map association ([`MapBuilder::associate`]).
+    map_choice: [Option<(usize, f64)>; MAX_RADAR_DETECTIONS],
     odom: Odometry,
 }
 
@@ -257,6 +259,7 @@ impl Estimator {
             handover: [CandidateFit::default(); MAX_MAP_CANDIDATES],
             dets: [None; MAX_RADAR_DETECTIONS],
             odets: [None; MAX_RADAR_DETECTIONS],
+            map_choice: [None; MAX_RADAR_DETECTIONS],
             odom: Odometry::default(),
         })
     }
@@ -432,12 +435,15 @@ impl Estimator {
                 self.non_finite += 1;
             }
         }
-        for i in 0..dets.len() {
+        let n = dets.len();
+        self.map
+            .associate(&self.dets[..n], &mut self.map_choice[..n]);
+        for i in 0..n {
             let (Some(g), Some(go)) = (self.dets[i], self.odets[i]) else {
                 continue;
             };
             let tr = self.tracker.gate(&go);
-            let mp = if g.moving { None } else { self.map.gate(&g) };
+            let mp = self.map_choice[i];
             match (tr, mp) {
                 (Some((ti, td)), Some((_, md))) if td < md => self.tracker.update(ti, &go),
                 (Some((ti, _)), None) => self.tracker.update(ti, &go),
