@@ -13,6 +13,30 @@ pub enum ControllerKind {
     Mpc,
 }
 
+impl ControllerKind {
+    /// The setting as written in a scenario or on a command line: `"pure_pursuit"` or `"mpc"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::PurePursuit => "pure_pursuit",
+            Self::Mpc => "mpc",
+        }
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    /// `pure_pursuit` or `mpc`, as on a command line (`--controller`).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "pure_pursuit" => Ok(Self::PurePursuit),
+            "mpc" => Ok(Self::Mpc),
+            other => Err(format!(
+                "controller kind {other:?}: allowed \"mpc\" or \"pure_pursuit\""
+            )),
+        }
+    }
+}
+
 /// Moving-obstacle method of 4.3.3 (`1 | 2 | 3 | 4 | "auto"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(try_from = "MethodRepr")]

@@ -33,6 +33,11 @@ pub const MAX_PATH_POINTS: usize = 512;
 /// Obstacles (static and moving) in the plant's world.
 pub const MAX_WORLD_OBSTACLES: usize = 64;
 
+/// A truck at most this fast counts as standing still for the at-fault rule [m/s].
+pub const STANDSTILL_SPEED_MPS: f64 = 0.1;
+/// ... when it has been that slow for at least this long [s] (nuPlan's at-fault rule).
+pub const STANDSTILL_MIN_S: f64 = 0.5;
+
 /// Which process wrote a message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[repr(u32)]
@@ -641,6 +646,10 @@ pub struct Truth {
     pub path_length_m: f64,
     /// Collision events so far.
     pub collisions: u32,
+    /// Of those, the ones the truck is at fault for (nuPlan's rule): all but a moving obstacle
+    /// running into a truck that had stood still (|v| ≤ [`STANDSTILL_SPEED_MPS`] for at least
+    /// [`STANDSTILL_MIN_S`]).
+    pub collisions_at_fault: u32,
     /// Valid entries in `obstacles`.
     pub obstacle_count: u32,
     /// Outcome so far; not `Running` in the last message of a run.
@@ -663,6 +672,7 @@ impl Default for Truth {
             min_clearance_moving_m: f64::INFINITY,
             path_length_m: 0.0,
             collisions: 0,
+            collisions_at_fault: 0,
             obstacle_count: 0,
             outcome: Outcome::Running,
             stale_commands: 0,

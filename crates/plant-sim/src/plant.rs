@@ -26,6 +26,13 @@
 //! period is always integrated to its end (the outcome is reported at tick granularity; the
 //! clearance and collision counters see every sub-step).
 //!
+//! # At fault
+//! Each collision event is also judged by nuPlan's at-fault rule: it is *not* at fault when the
+//! obstacle is a moving one and the truck had stood still (|v| ≤ [`STANDSTILL_SPEED_MPS`] at
+//! every sub-step) for at least [`STANDSTILL_MIN_S`] when the contact began; every other
+//! collision (every one with a static obstacle, every one while driving) is at fault
+//! ([`Truth::collisions_at_fault`]).
+//!
 //! # Memory allocation
 //! Everything is allocated in [`Plant::new`] (fixed-size arrays only); `advance`,
 //! `initial_frame` and `fill_truth` allocate nothing.
@@ -37,6 +44,7 @@ use config::{Goal, Params, Scenario};
 use ipc_types::geometry::{wrap_angle, Footprint};
 use ipc_types::{
     Actuation, Header, Outcome, SensorFrame, Source, TruckState, Truth, MAX_WORLD_OBSTACLES,
+    STANDSTILL_MIN_S, STANDSTILL_SPEED_MPS,
 };
 
 /// Longest integration sub-step [ns] (200 Hz, issue 2).
@@ -123,6 +131,9 @@ pub struct Plant {
     min_clearance_kind: [f64; 2],
     path_length: f64,
     collisions: u32,
+    collisions_at_fault: u32,
+    /// Sim time since which |v| ≤ [`STANDSTILL_SPEED_MPS`] at every sub-step [ns], if it is.
+    still_since_ns: Option<u64>,
     in_collision: [bool; MAX_WORLD_OBSTACLES],
     collided: bool,
     outcome: Outcome,
@@ -222,6 +233,8 @@ impl Plant {
             min_clearance_kind: [f64::INFINITY; 2],
             path_length: 0.0,
             collisions: 0,
+            collisions_at_fault: 0,
+            still_since_ns: None,
             in_collision: [false; MAX_WORLD_OBSTACLES],
             collided: false,
             outcome: Outcome::Running,
@@ -348,6 +361,14 @@ impl Plant {
 
     fn check_clearance(&mut self) {
         let s = &self.state;
+        if s.v.abs() > STANDSTILL_SPEED_MPS {
+            self.still_since_ns = None;
+        } else if self.still_since_ns.is_none() {
+            self.still_since_ns = Some(self.t_ns);
+        }
+        let standing = self
+            .still_since_ns
+            .is_some_and(|t0| (self.t_ns - t0) as f64 * 1e-9 >= STANDSTILL_MIN_S - 1e-9);
         for (i, o) in self.world.states().iter().enumerate() {
             if !o.active {
                 self.in_collision[i] = false;
@@ -361,6 +382,9 @@ impl Plant {
             let hit = d < 0.0;
             if hit && !self.in_collision[i] {
                 self.collisions = self.collisions.saturating_add(1);
+                if !(standing && self.world.is_moving(i)) {
+                    self.collisions_at_fault = self.collisions_at_fault.saturating_add(1);
+                }
                 self.collided = true;
             }
             self.in_collision[i] = hit;
@@ -394,6 +418,7 @@ impl Plant {
         truth.min_clearance_moving_m = self.min_clearance_kind[1];
         truth.path_length_m = self.path_length;
         truth.collisions = self.collisions;
+        truth.collisions_at_fault = self.collisions_at_fault;
         truth.outcome = self.outcome;
         truth.stale_commands = self.stale_commands;
         let n = self.world.fill_truth(&mut truth.obstacles);
@@ -468,6 +493,11 @@ impl Plant {
     /// Collision events so far (an obstacle starting to overlap the footprint).
     pub fn collisions(&self) -> u32 {
         self.collisions
+    }
+
+    /// Of those, the ones the truck is at fault for (see the module doc, "At fault").
+    pub fn collisions_at_fault(&self) -> u32 {
+        self.collisions_at_fault
     }
 
     /// Ticks without a usable command so far.

@@ -139,6 +139,109 @@ fn driving_into_an_obstacle_is_a_collision() {
     assert_eq!(p.advance(Some(&c), &mut f), Outcome::Collision);
 }
 
+/// Runs `c` until the outcome is latched (at most 2000 ticks).
+fn run_until_end(p: &mut Plant, c: &Actuation) -> Outcome {
+    let mut f = SensorFrame::default();
+    for _ in 0..2000 {
+        let o = p.advance(Some(c), &mut f);
+        if o != Outcome::Running {
+            return o;
+        }
+    }
+    Outcome::Running
+}
+
+#[test]
+fn a_moving_obstacle_running_into_a_standing_truck_is_not_at_fault() {
+    // The truck holds still with the brake on; a 3 m/s crosser comes at its front head-on and
+    // touches the bumper (4.6 m ahead) at about 4.8 s.
+    let l = common::scenario(
+        "[[moving_obstacle]]\nx = 20.0\ny = 0.0\nheading = 3.141592653589793\nspeed = 3.0\nradius = 1.0\nmodel = \"constant_velocity\"\n",
+    );
+    let mut p = Plant::new(&l.scenario, &l.params).unwrap();
+    assert_eq!(
+        run_until_end(&mut p, &cmd(0.0, 2.0, 0.0)),
+        Outcome::Collision
+    );
+    assert_eq!((p.collisions(), p.collisions_at_fault()), (1, 0));
+    assert!(p.state().v.abs() <= ipc_types::STANDSTILL_SPEED_MPS);
+    let mut t = Truth::default();
+    p.fill_truth(&mut t);
+    assert_eq!((t.collisions, t.collisions_at_fault), (1, 0));
+}
+
+#[test]
+fn driving_into_a_static_obstacle_is_at_fault() {
+    let l = common::scenario("[[static_obstacle]]\nx = 30.0\ny = 0.0\nradius = 2.0\n");
+    let mut p = Plant::new(&l.scenario, &l.params).unwrap();
+    assert_eq!(
+        run_until_end(&mut p, &cmd(6.0, 0.0, 0.0)),
+        Outcome::Collision
+    );
+    assert_eq!((p.collisions(), p.collisions_at_fault()), (1, 1));
+    let mut t = Truth::default();
+    p.fill_truth(&mut t);
+    assert_eq!((t.collisions, t.collisions_at_fault), (1, 1));
+}
+
+#[test]
+fn hitting_a_moving_obstacle_while_driving_is_at_fault() {
+    // The same crosser as above, but the truck drives at it.
+    let l = common::scenario(
+        "[[moving_obstacle]]\nx = 40.0\ny = 0.0\nheading = 3.141592653589793\nspeed = 3.0\nradius = 1.0\nmodel = \"constant_velocity\"\n",
+    );
+    let mut p = Plant::new(&l.scenario, &l.params).unwrap();
+    assert_eq!(
+        run_until_end(&mut p, &cmd(5.0, 0.0, 0.0)),
+        Outcome::Collision
+    );
+    assert!(p.state().v > 1.0, "v {}", p.state().v);
+    assert_eq!((p.collisions(), p.collisions_at_fault()), (1, 1));
+}
+
+#[test]
+fn a_truck_stopped_for_less_than_half_a_second_is_at_fault() {
+    // The truck stands still until the crosser is 0.3 s from its bumper, then creeps off and
+    // stops again 0.2 s before the contact: it has not stood still for 0.5 s.
+    let l = common::scenario(
+        "[[moving_obstacle]]\nx = 20.0\ny = 0.0\nheading = 3.141592653589793\nspeed = 3.0\nradius = 1.0\nmodel = \"constant_velocity\"\n",
+    );
+    let mut p = Plant::new(&l.scenario, &l.params).unwrap();
+    let mut f = SensorFrame::default();
+    // Hold still for 4.0 s, then a short push with brake 0 (v rises above 0.1 m/s).
+    for _ in 0..200 {
+        assert_eq!(
+            p.advance(Some(&cmd(0.0, 2.0, 0.0)), &mut f),
+            Outcome::Running
+        );
+    }
+    let mut out = Outcome::Running;
+    let mut moved = false;
+    for _ in 0..100 {
+        let c = if p.state().v > 0.15 {
+            moved = true;
+            cmd(0.0, 6.0, 0.0)
+        } else if moved {
+            cmd(0.0, 6.0, 0.0)
+        } else {
+            cmd(3.0, 0.0, 0.0)
+        };
+        out = p.advance(Some(&c), &mut f);
+        if out != Outcome::Running {
+            break;
+        }
+    }
+    assert!(moved);
+    assert_eq!(out, Outcome::Collision);
+    // Standing at the contact, but not for long enough.
+    assert!(
+        p.state().v.abs() <= ipc_types::STANDSTILL_SPEED_MPS,
+        "v {}",
+        p.state().v
+    );
+    assert_eq!((p.collisions(), p.collisions_at_fault()), (1, 1));
+}
+
 #[test]
 fn clearance_is_checked_at_every_sub_step() {
     // The truck stands still; a small obstacle passes its front-left corner (4.6, 1.275) on a

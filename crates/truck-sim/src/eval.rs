@@ -211,6 +211,9 @@ pub struct Report {
     pub min_clearance_moving_m: f64,
     /// Collision events.
     pub collisions: u32,
+    /// Of those, the ones the truck is at fault for: all but a moving obstacle running into a
+    /// truck that had stood still (≤ 0.1 m/s for ≥ 0.5 s), nuPlan's rule.
+    pub collisions_at_fault: u32,
     /// Ticks the plant ran without a fresh command.
     pub stale_commands: u32,
     /// Controller figures.
@@ -548,11 +551,7 @@ pub fn build_report(
         scenario: s.name.clone(),
         seed: s.seed,
         mode: if realtime { "realtime" } else { "lockstep" }.into(),
-        controller_kind: match p.controller.kind {
-            config::ControllerKind::PurePursuit => "pure_pursuit",
-            config::ControllerKind::Mpc => "mpc",
-        }
-        .into(),
+        controller_kind: p.controller.kind.as_str().into(),
         outcome: outcome.as_str().into(),
         abort_reason,
         sim_time_s: last
@@ -572,6 +571,7 @@ pub fn build_report(
             .map(|t| t.min_clearance_moving_m)
             .unwrap_or(f64::INFINITY),
         collisions: last.map(|t| t.collisions).unwrap_or(0),
+        collisions_at_fault: last.map(|t| t.collisions_at_fault).unwrap_or(0),
         stale_commands: last.map(|t| t.stale_commands).unwrap_or(0),
         controller: ControllerReport {
             rate_hz: p.controller.rate_hz,
@@ -674,7 +674,7 @@ pub fn summary(r: &Report) -> String {
     }
     let _ = writeln!(
         s,
-        "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m (static {}, moving {}) | collisions {}",
+        "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m (static {}, moving {}) | collisions {} ({} at fault)",
         r.goal_error.position_m,
         r.goal_error.heading_rad,
         r.goal_error.speed_mps,
@@ -682,7 +682,8 @@ pub fn summary(r: &Report) -> String {
         r.min_clearance_m,
         clearance_text(r.min_clearance_static_m),
         clearance_text(r.min_clearance_moving_m),
-        r.collisions
+        r.collisions,
+        r.collisions_at_fault
     );
     let _ = writeln!(
         s,

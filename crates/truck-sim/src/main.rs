@@ -28,7 +28,7 @@ truck-sim — hierarchical MPC truck: run a scenario, check a scenario.
 
 USAGE:
     truck-sim run SCENARIO.toml [--out DIR] [--realtime] [--seed N] [--method M] [--can IFACE]
-                  [--actuation iceoryx2|can]
+                  [--actuation iceoryx2|can] [--controller mpc|pure_pursuit]
     truck-sim plan SCENARIO.toml [--json FILE]
     truck-sim check SCENARIO.toml
 
@@ -49,6 +49,8 @@ OPTIONS:
     --realtime    wall-clock mode (SCHED_FIFO/mlockall when permitted, warnings when not)
     --seed N      override the scenario's seed
     --method M    override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
+    --controller K
+                  override [controller] kind: mpc (the low-level MPC) or pure_pursuit
     --can IFACE   also send the CAN frames on this SocketCAN interface (default: vcan0 when it
                   exists; without one the frames travel on an iceoryx2 virtual bus)
     --actuation can
@@ -59,7 +61,18 @@ OPTIONS:
 
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
-    let args = match Args::parse(argv, &["out", "seed", "method", "json", "can", "actuation"]) {
+    let args = match Args::parse(
+        argv,
+        &[
+            "out",
+            "seed",
+            "method",
+            "json",
+            "can",
+            "actuation",
+            "controller",
+        ],
+    ) {
         Ok(a) => a,
         Err(e) => die(&e),
     };
@@ -468,6 +481,7 @@ fn run(args: &Args) -> i32 {
         "realtime",
         "seed",
         "method",
+        "controller",
         "can",
         "actuation",
         "help",
@@ -501,6 +515,13 @@ fn run(args: &Args) -> i32 {
             .unwrap_or_else(|e| die(&format!("--method {m}: {e}")));
         controller_extra.push("--method".to_string());
         controller_extra.push(m.to_string());
+    }
+    if let Some(k) = args.value("controller") {
+        loaded.params.controller.kind = k
+            .parse()
+            .unwrap_or_else(|e| die(&format!("--controller {k}: {e}")));
+        controller_extra.push("--controller".to_string());
+        controller_extra.push(k.to_string());
     }
     let realtime = args.flag("realtime");
     if realtime {

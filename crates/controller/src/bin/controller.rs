@@ -17,6 +17,7 @@ controller — the truck's controller process (EKF, map, tracking, low-level con
 
 USAGE:
     controller SCENARIO.toml [--run-id ID] [--realtime] [--recorder] [--method M]
+                          [--controller mpc|pure_pursuit]
 
 It subscribes to the sensor frames of plant-sim and answers each with an actuation command
 (vRef, brake demand, curvature demand); it asks the planner for paths. Start plant-sim and
@@ -30,6 +31,8 @@ OPTIONS:
                   (a warning when not); default is lockstep
     --recorder    a recorder (truck-sim) subscribes too: wait for it as well
     --method M    override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
+    --controller K
+                  override [controller] kind: mpc or pure_pursuit
     -h, --help    this text
 ";
 
@@ -37,7 +40,7 @@ fn main() {
     process::child_main(
         "controller",
         HELP,
-        &["run-id", "method"],
+        &["run-id", "method", "controller"],
         &["realtime", "recorder"],
         run,
     );
@@ -49,6 +52,9 @@ fn run(args: &Args) -> Result<(), String> {
     if let Some(m) = args.value("method") {
         loaded.params.controller.moving_obstacle_method =
             m.parse().map_err(|e| format!("--method: {e}"))?;
+    }
+    if let Some(k) = args.value("controller") {
+        loaded.params.controller.kind = k.parse().map_err(|e| format!("--controller: {e}"))?;
     }
     let realtime = args.flag("realtime");
     let rec = usize::from(args.flag("recorder"));
