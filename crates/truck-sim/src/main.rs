@@ -13,7 +13,9 @@ use ipc_types::{
     SensorFrame, Truth,
 };
 use plant_sim::can_io::CanOutput;
+mod campaign;
 mod eval;
+mod generate;
 
 use eval::RunRecord;
 use serde::Serialize;
@@ -24,13 +26,19 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 const HELP: &str = "\
-truck-sim — hierarchical MPC truck: run a scenario, check a scenario.
+truck-sim — hierarchical MPC truck: run a scenario, check a scenario, generate scenario fields,
+run a campaign of them.
 
 USAGE:
     truck-sim run SCENARIO.toml [--out DIR] [--realtime] [--seed N] [--method M] [--can IFACE]
                   [--actuation iceoryx2|can] [--controller mpc|pure_pursuit]
     truck-sim plan SCENARIO.toml [--json FILE]
     truck-sim check SCENARIO.toml
+    truck-sim generate OUTDIR --count N --seed S [--moving] [--jobs J]
+    truck-sim campaign DIR [--jobs J] [--shard K/N] [--out OUT] [--controller mpc|pure_pursuit]
+                       [--method M]
+    truck-sim campaign --generate N --seed S [--moving] [same options]
+    truck-sim campaign merge OUT1 OUT2 ... --out OUT
 
 run     launches plant-sim, controller and planner as three OS processes (lockstep by default:
         deterministic, faster than real time), runs the scenario to its end, prints a summary
@@ -43,6 +51,25 @@ plan    runs the high-level planner once, offline, with every static obstacle of
         known; prints length, duration, objective, solve time and minimum clearance; --json
         writes the path. Exit code 0 when a collision-free path was found, 1 when not.
 check   validates SCENARIO.toml and the parameters it pulls in; lists every problem.
+generate
+        writes N random scenario files OUTDIR/gen_<S>_<index>.toml (the distributions of the
+        README, \"Generated fields\"; --moving adds one to three moving obstacles) and
+        OUTDIR/fields.json, which labels each field feasible or infeasible by the planner's own
+        hybrid A* search over every static obstacle (with the reason). The same N and S always
+        give the same files. Exit code 0 when every file was written.
+campaign
+        runs every *.toml of DIR (sorted by file name; or N fields generated into OUT/fields
+        first) as `truck-sim run FILE --controller C` child processes, J at a time (default:
+        the number of cores), with a progress line on stderr. Writes OUT/campaign.json
+        (outcomes, by feasible/infeasible field, collisions and at-fault collisions, clearance
+        and timing percentiles, fields per minute, one row per run) and keeps the whole output of
+        every run that did not reach its goal in OUT/failures/<name>/ with its scenario.toml
+        and the command that re-runs it; prints a summary table. Default OUT: runs/campaign,
+        default controller: mpc. --shard K/N runs the K-th of N contiguous equal slices of the
+        sorted list (1-based: a batch scheduler's array job); `campaign merge` combines shards'
+        campaign.json files into OUT/campaign.json. Ctrl-C stops the runs and writes what
+        finished. Exit code 0 when every run completed (whatever its outcome), 1 when a run was
+        aborted or the campaign interrupted, 2 on bad usage.
 
 OPTIONS:
     --out DIR     output folder
@@ -50,7 +77,11 @@ OPTIONS:
     --seed N      override the scenario's seed
     --method M    override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
     --controller K
-                  override [controller] kind: mpc (the low-level MPC) or pure_pursuit
+                  run: override [controller] kind: mpc (the low-level MPC) or pure_pursuit;
+                  campaign: the controller of every run (default mpc)
+    --jobs J      generate, campaign: parallel workers (default: the number of cores)
+    --shard K/N   campaign: run the K-th of N slices
+    --generate N  campaign: generate N fields with --seed S [--moving] into OUT/fields first
     --can IFACE   also send the CAN frames on this SocketCAN interface (default: vcan0 when it
                   exists; without one the frames travel on an iceoryx2 virtual bus)
     --actuation can
@@ -71,6 +102,10 @@ fn main() {
             "can",
             "actuation",
             "controller",
+            "count",
+            "jobs",
+            "shard",
+            "generate",
         ],
     ) {
         Ok(a) => a,
@@ -85,6 +120,8 @@ fn main() {
         "check" => check(&args),
         "run" => run(&args),
         "plan" => plan(&args),
+        "generate" => generate::command(&args),
+        "campaign" => campaign::command(&args),
         other => die(&format!("unknown command {other:?}; see truck-sim --help")),
     };
     std::process::exit(code);
