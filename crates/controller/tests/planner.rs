@@ -353,17 +353,19 @@ fn three_warm_starts_of_one_homotopy_agree_within_one_percent() {
     let circ = circles(&obstacles(s));
     let far = std::time::Instant::now() + std::time::Duration::from_secs(60);
     let mut p1 = HighLevelPlanner::new(&params, &s.map).unwrap();
-    let (w1, _) = p1.warm_start(&start, &goal, &circ, 1.0, None, far).unwrap();
+    let (w1, _) = p1
+        .warm_start(&start, 0.0, &goal, &circ, 1.0, None, far)
+        .unwrap();
     let n = w1.intervals();
     let (w2, _) = p1
-        .warm_start(&start, &goal, &circ, 0.6, Some(n), far)
+        .warm_start(&start, 0.0, &goal, &circ, 0.6, Some(n), far)
         .unwrap();
     let mut params3 = params.clone();
     params3.planner.grid_resolution_m = 0.7;
     params3.planner.primitive_length_m = 1.6;
     let mut p3 = HighLevelPlanner::new(&params3, &s.map).unwrap();
     let (w3, _) = p3
-        .warm_start(&start, &goal, &circ, 1.0, Some(n), far)
+        .warm_start(&start, 0.0, &goal, &circ, 1.0, Some(n), far)
         .unwrap();
     let mut objs = Vec::new();
     for w in [&w1, &w2, &w3] {
@@ -375,7 +377,7 @@ fn three_warm_starts_of_one_homotopy_agree_within_one_percent() {
             .unwrap()[1];
         assert!(side < 0.5, "warm start passes north");
         let mut out = Box::<PathMsg>::default();
-        let rep = p1.plan_circles(&start, &goal, &circ, Some(w), &mut out);
+        let rep = p1.plan_circles(&start, 0.0, &goal, &circ, Some(w), &mut out);
         println!(
             "warm {:.3} -> {:?}",
             controller::planner::scp::objective(w, p1.ocp_settings()),
@@ -670,4 +672,212 @@ fn non_finite_inputs_give_no_path() {
         PathStatus::NoPath
     );
     assert_eq!(path.count, 0);
+}
+
+/// Largest excess of the published path over the steering-rate envelope of a truck that drove
+/// `kappa0` at the start: for each piece i (curvature held from point i to i + 1) starting
+/// within `horizon` seconds, `|c_i − κ₀| − κ̇ (t_i + t_r)` (the first piece may lie up to
+/// κ̇ t_r from κ₀, scp::START_REACTION_S).
+fn envelope_excess(path: &PathMsg, kappa0: f64, rate: f64, horizon: f64) -> f64 {
+    let mut worst = f64::NEG_INFINITY;
+    for p in path.points().iter().take_while(|p| p.t <= horizon) {
+        let reach = rate * (p.t + scp::START_REACTION_S);
+        worst = worst.max((p.curvature - kappa0).abs() - reach);
+    }
+    worst
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
+fn a_replan_while_turning_starts_within_the_steering_rate_envelope() {
+    // Issue 15: the truck turns left at +0.15 1/m at 3 m/s and asks for a new path to a goal
+    // that lies to its right; the planner used to start such paths at −0.16 1/m.
+    for name in ["free_space", "two_obstacles"] {
+        let l = load(name);
+        let mut params = l.params.clone();
+        params.planner.time_budget_ms = 5_000.0;
+        let s = &l.scenario;
+        let mut planner = HighLevelPlanner::new(&params, &s.map).unwrap();
+        let mut start = pose_of_start(s);
+        start.speed = 3.0;
+        let mut path = Box::<PathMsg>::default();
+        let rep = planner.plan_from(&start, 0.15, &pose_of_goal(s), &obstacles(s), &mut path);
+        println!("{name}: {rep:?}");
+        assert_eq!(rep.status, PathStatus::NewPath, "{name}");
+        let rate = params.vehicle.max_curvature_rate_1pms;
+        let first = path.points()[0].curvature;
+        assert!(
+            (first - 0.15).abs() <= rate * scp::START_REACTION_S + START_CURVATURE_TOLERANCE,
+            "{name}: the path starts at {first} 1/m"
+        );
+        // Over the first 2 s (until the steering could have swung across its range); the rate
+        // rows limit the wheel angle's rate, a little more than κ̇ near full lock: 0.02 1/m.
+        let e = envelope_excess(&path, 0.15, rate, 2.0);
+        assert!(e <= 0.02, "{name}: {e} 1/m outside the envelope");
+        assert!(independent_clearance(&path, s, &params.vehicle.footprint()) >= 0.0);
+    }
+}
+
+/// A standing truck 2 m short of a large obstacle (the bumper 2 m from its edge), in the
+/// free_space map.
+fn wall_ahead(l: &config::Loaded) -> (Pose, Vec<MapObstacle>) {
+    let s = &l.scenario;
+    let start = Pose {
+        x: s.start.x + 10.0,
+        y: s.start.y,
+        heading: 0.0,
+        speed: 0.0,
+    };
+    let r = 5.0;
+    let front = l.params.vehicle.footprint().front_m;
+    let obs = vec![MapObstacle {
+        x: start.x + front + 2.0 + r,
+        y: start.y,
+        radius: r,
+        id: 0,
+        hits: 5,
+    }];
+    (start, obs)
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
+fn a_standing_truck_facing_an_obstacle_close_ahead_gets_a_path_it_can_follow() {
+    let l = load("free_space");
+    let mut params = l.params.clone();
+    params.planner.time_budget_ms = 5_000.0;
+    let s = &l.scenario;
+    let (start, obs) = wall_ahead(&l);
+    let rate = params.vehicle.max_curvature_rate_1pms;
+    let mut planner = HighLevelPlanner::new(&params, &s.map).unwrap();
+    // Goal behind the truck: the path starts by reversing.
+    let behind = Pose {
+        x: start.x - 15.0,
+        ..start
+    };
+    let mut path = Box::<PathMsg>::default();
+    let rep = planner.plan_from(&start, 0.0, &behind, &obs, &mut path);
+    assert_eq!(rep.status, PathStatus::NewPath);
+    assert_eq!(first_direction(&path), -1.0);
+    // Goal beside the obstacle, the steering at full lock towards the obstacle's far side:
+    // turning away at once is not possible, the path must start with what the steering can do.
+    let x_obs = obs[0].x;
+    for (kappa0, side) in [(-0.17, 1.0), (0.17, -1.0), (0.0, 1.0)] {
+        let goal = Pose {
+            x: x_obs,
+            y: start.y + side * 14.0,
+            heading: 0.0,
+            speed: 0.0,
+        };
+        let rep = planner.plan_from(&start, kappa0, &goal, &obs, &mut path);
+        println!(
+            "κ0 {kappa0}: {rep:?}, first direction {}",
+            first_direction(&path)
+        );
+        assert_eq!(rep.status, PathStatus::NewPath, "κ0 {kappa0}");
+        let e = envelope_excess(&path, kappa0, rate, 2.0);
+        assert!(e <= 0.02, "κ0 {kappa0}: {e} 1/m outside the envelope");
+        let c = independent_clearance(&path, s, &params.vehicle.footprint());
+        let c_obs = path
+            .points()
+            .iter()
+            .map(|p| {
+                params.vehicle.footprint().circle_clearance(
+                    p.x,
+                    p.y,
+                    p.heading,
+                    obs[0].x,
+                    obs[0].y,
+                    obs[0].radius,
+                )
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            c >= 0.0 && c_obs >= 0.5 - 0.05,
+            "κ0 {kappa0}: clearance {c_obs}"
+        );
+    }
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
+fn repeated_stuck_requests_from_one_pose_do_not_get_the_same_path_again() {
+    let l = load("free_space");
+    let mut params = l.params.clone();
+    params.planner.time_budget_ms = 5_000.0;
+    let s = &l.scenario;
+    // Open space with an obstacle well ahead: a path exists in either direction (where only
+    // one direction has a path, the breaker cannot change it and the usual plan is answered).
+    let (start, mut obs) = wall_ahead(&l);
+    obs[0].x += 25.0;
+    let mut planner = HighLevelPlanner::new(&params, &s.map).unwrap();
+    planner.set_break_repeats(true);
+    let mut req = ipc_types::msg::PlanRequest {
+        header: Default::default(),
+        request_id: 1,
+        tick: 0,
+        effective_tick: 10,
+        reason: ipc_types::msg::ReplanReason::Stuck,
+        ego: Default::default(),
+        goal: Pose {
+            x: obs[0].x,
+            y: start.y + 14.0,
+            heading: 0.0,
+            speed: 0.0,
+        },
+        map: MapSnapshot::default(),
+    };
+    req.ego.pose = start;
+    req.ego.curvature = -0.1;
+    req.map.count = 1;
+    req.map.obstacles[0] = obs[0];
+    let mut answers: Vec<Box<PathMsg>> = Vec::new();
+    let mut reports = Vec::new();
+    for i in 0..3 {
+        req.request_id = 1 + i;
+        // The truck has not moved (a few cm of estimation noise).
+        req.ego.pose.x = start.x + 0.02 * i as f64;
+        let mut out = Box::<PathMsg>::default();
+        let rep = planner.handle_request(&req, answers.last().map(|b| &**b), &mut out);
+        assert_eq!(rep.status, PathStatus::NewPath);
+        reports.push(rep);
+        answers.push(out);
+    }
+    let dirs: Vec<f64> = answers.iter().map(|p| first_direction(p)).collect();
+    println!(
+        "first directions {dirs:?}, repeats {:?}",
+        reports.iter().map(|r| r.repeats).collect::<Vec<_>>()
+    );
+    assert_eq!(reports[0].repeats, 0);
+    assert_eq!((reports[1].repeats, reports[2].repeats), (1, 2));
+    // Each repeat starts the other way than the answer before it.
+    assert_eq!(dirs[1], -dirs[0]);
+    assert_eq!(dirs[2], -dirs[1]);
+    // Deterministic: a fresh planner given the same requests answers the same.
+    let mut again = HighLevelPlanner::new(&params, &s.map).unwrap();
+    again.set_break_repeats(true);
+    let mut prev: Option<Box<PathMsg>> = None;
+    for (i, a) in answers.iter().enumerate() {
+        req.request_id = 1 + i as u64;
+        req.ego.pose.x = start.x + 0.02 * i as f64;
+        let mut out = Box::<PathMsg>::default();
+        again.handle_request(&req, prev.as_deref(), &mut out);
+        assert_eq!(out.points(), a.points());
+        prev = Some(out);
+    }
+    // The truck moved away: the next Stuck request is a first one again.
+    req.ego.pose.x = start.x - 3.0;
+    let mut out = Box::<PathMsg>::default();
+    let rep = planner.handle_request(&req, answers.last().map(|b| &**b), &mut out);
+    assert_eq!(rep.repeats, 0);
+    assert_eq!(rep.forced_dir, 0.0);
 }

@@ -133,7 +133,7 @@ fn search_timing() {
         let t = std::time::Instant::now();
         for _ in 0..10 {
             let _ = planner
-                .warm_start(&start, &goal, &obs, 1.0, None, far)
+                .warm_start(&start, 0.0, &goal, &obs, 1.0, None, far)
                 .unwrap();
         }
         println!(
@@ -203,7 +203,7 @@ fn warm_stats() {
         let mut planner = HighLevelPlanner::new(&l.params, &s.map).unwrap();
         let far = std::time::Instant::now() + std::time::Duration::from_secs(10);
         let (w, timed) = planner
-            .warm_start(&start, &goal, &obs, 1.0, None, far)
+            .warm_start(&start, 0.0, &goal, &obs, 1.0, None, far)
             .unwrap();
         let len: f64 = timed
             .windows(2)

@@ -69,6 +69,14 @@ pub const SHORTCUT_RADIUS_FACTOR: f64 = 3.0;
 /// Candidate stretches checked per pose by the shortcut pass (bounds its time).
 pub const SHORTCUT_TRIES: usize = 16;
 
+/// Below this speed [m/s] the truck counts as standing: its plan may start in either direction.
+pub const STANDING_SPEED_MPS: f64 = 0.3;
+
+/// An optimised path is accepted when its first interval's curvature exceeds the steering-rate
+/// envelope of [`scp::start_curvature_excess`] by at most this [1/m] (the envelope row is
+/// elastic; the warm start meets it up to its resampling).
+pub const START_CURVATURE_TOLERANCE: f64 = 0.01;
+
 /// Where the returned path came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PathSource {
@@ -131,6 +139,36 @@ pub struct PlanReport {
     pub points: u32,
     /// Steering use ∫δ²dt of the returned path [rad² s].
     pub steering_use: f64,
+    /// `Stuck` / `OffPath` requests from the same place before this one, with no motion of the
+    /// truck in between ([`HighLevelPlanner::handle_request`]).
+    pub repeats: u32,
+    /// The first motion was restricted to this direction to break a repeated re-plan (+1
+    /// forward, −1 reverse; 0: not restricted).
+    pub forced_dir: f64,
+}
+
+/// Requests from within this distance [m] of the place of an earlier `Stuck` / `OffPath`
+/// re-plan count as the truck not having moved (the livelock breaker of
+/// [`HighLevelPlanner::handle_request`]).
+pub const REPEAT_RADIUS_M: f64 = 0.5;
+
+/// The livelock breaker's memory.
+#[derive(Debug, Clone, Copy, Default)]
+struct RepeatGuard {
+    /// Where the current run of re-plans without motion started.
+    anchor: Option<(f64, f64)>,
+    /// `Stuck` / `OffPath` requests from the anchor after the first one.
+    repeats: u32,
+    /// Direction of the first motion of the last new path (+1, −1; 0: none yet).
+    last_dir: f64,
+}
+
+/// Direction of the first motion along `path` (+1 forward, −1 reverse, 0 none).
+pub fn first_direction(path: &PathMsg) -> f64 {
+    path.points()
+        .iter()
+        .find(|p| p.speed.abs() > 1e-6)
+        .map_or(0.0, |p| p.speed.signum())
 }
 
 /// Converts map obstacles to circles.
@@ -157,6 +195,8 @@ pub struct HighLevelPlanner {
     astar: HybridAStar,
     last: Option<Trajectory>,
     last_timed: Vec<TimedSample>,
+    repeat: RepeatGuard,
+    break_repeats: bool,
 }
 
 impl HighLevelPlanner {
@@ -220,6 +260,10 @@ impl HighLevelPlanner {
             margin: p.margin_m,
             rear_overhang: v.rear_overhang_m,
             bound_margin: p.accept_clearance_m,
+            kappa_rate: v.max_curvature_rate_1pms,
+            accel: a_max,
+            v_forward: v_max,
+            v_reverse: -v_min,
         };
         let ocp = OcpSettings {
             wheelbase: v.wheelbase_m,
@@ -229,6 +273,8 @@ impl HighLevelPlanner {
             a_max,
             delta_max,
             delta_rate_max: v.max_steer_rate_radps,
+            kappa_rate: v.max_curvature_rate_1pms,
+            start_kappa: None,
             lateral_max: p.max_lateral_accel_mps2,
             w_time: p.weight_time,
             w_distance: p.weight_distance,
@@ -263,7 +309,21 @@ impl HighLevelPlanner {
             p: p.clone(),
             last: None,
             last_timed: Vec::new(),
+            repeat: RepeatGuard::default(),
+            break_repeats: false,
         })
+    }
+
+    /// Switches the livelock breaker of [`Self::handle_request`] on or off (default off).
+    ///
+    /// Off by default because the MPC does not yet drive a path that starts in reverse: over
+    /// the nine moving-obstacle scenarios and two_obstacles at seeds 1–5 under methods 1–4 and
+    /// auto (250 in-process runs), the breaker on gave 245 goal_reached, 3 timeouts (oncoming,
+    /// seed 5: a Method 2 yield's repeated `Stuck` requests were answered with reverse starts)
+    /// and 2 collisions (busy_road seed 3 Method 4, seed 4 Method 1), against 250 goal_reached
+    /// and 0 collisions with it off. Pure pursuit drives reverse starts.
+    pub fn set_break_repeats(&mut self, on: bool) {
+        self.break_repeats = on;
     }
 
     /// The optimal control problem's settings (weights, limits).
@@ -291,24 +351,53 @@ impl HighLevelPlanner {
             .clamp(self.p.min_intervals as usize, self.p.max_intervals as usize)
     }
 
-    /// Warm start: hybrid A* path from `start` to `goal`, timed with the speed profile scaled by
-    /// `speed_scale` (1 = the configured limits), sampled at `intervals` (default: from the path
-    /// length) intervals. Also returns the timed path.
+    /// Warm start: hybrid A* path from `start` (the truck driving the curvature
+    /// `start_curvature`) to `goal`, timed with the speed profile scaled by `speed_scale` (1 =
+    /// the configured limits), sampled at `intervals` (default: from the path length) intervals.
+    /// Also returns the timed path.
+    #[allow(clippy::too_many_arguments)]
     pub fn warm_start(
         &mut self,
         start: &Pose,
+        start_curvature: f64,
         goal: &Pose,
         obstacles: &[Circle],
         speed_scale: f64,
         intervals: Option<usize>,
         deadline: Instant,
     ) -> Result<(Trajectory, Vec<TimedSample>), SearchError> {
-        let start_dir = if start.speed > 0.3 {
+        self.warm_start_dir(
+            start,
+            start_curvature,
+            0.0,
+            goal,
+            obstacles,
+            speed_scale,
+            intervals,
+            deadline,
+        )
+    }
+
+    /// [`Self::warm_start`], the first motion restricted to `first_dir` (+1 forward, −1 reverse,
+    /// 0 either) when the truck stands (a moving truck continues in its direction of travel).
+    #[allow(clippy::too_many_arguments)]
+    fn warm_start_dir(
+        &mut self,
+        start: &Pose,
+        start_curvature: f64,
+        first_dir: f64,
+        goal: &Pose,
+        obstacles: &[Circle],
+        speed_scale: f64,
+        intervals: Option<usize>,
+        deadline: Instant,
+    ) -> Result<(Trajectory, Vec<TimedSample>), SearchError> {
+        let start_dir = if start.speed > STANDING_SPEED_MPS {
             1.0
-        } else if start.speed < -0.3 {
+        } else if start.speed < -STANDING_SPEED_MPS {
             -1.0
         } else {
-            0.0
+            first_dir
         };
         // A truck that is already closer to an obstacle (or the map edge) than the margin — an
         // obstacle found late — must still be able to drive away: the search then runs with the
@@ -331,38 +420,84 @@ impl HighLevelPlanner {
                 break;
             }
         }
-        let segs = self.astar.search(
-            p0,
-            start_dir,
-            (goal.x, goal.y, goal.heading),
-            obstacles,
-            &self.cover,
-            &set,
-            deadline,
-        )?;
-        let segs = self.astar.shortcut(
-            p0,
-            &segs,
-            obstacles,
-            &self.cover,
-            &set,
-            SHORTCUT_RADIUS_FACTOR / set.max_kappa,
-            SHORTCUT_TRIES,
-        );
-        let dense = warm::densify((start.x, start.y, start.heading), &segs, 0.25);
         let mut lim = self.lim;
         lim.v_forward *= speed_scale;
         lim.v_reverse *= speed_scale;
-        let timed = warm::speed_profile(&dense, start.speed, goal.speed, &lim);
-        let length: f64 = segs.iter().map(|s| s.length).sum();
-        let n = intervals.unwrap_or_else(|| self.intervals_for(length));
-        let traj = warm::to_trajectory(&timed, n, self.ocp.wheelbase, self.ocp.delta_max);
-        Ok((traj, timed))
+        set.v_forward = lim.v_forward;
+        set.v_reverse = lim.v_reverse;
+        // The optimiser's first interval (h = T / N) keeps the truck's curvature
+        // (scp::START_REACTION_S), so the search holds it for h. h is known only once the path
+        // is timed: the first search holds it for a guess from the distance to the goal, and a
+        // second one for the timed path's h when the guess was short (or much too long).
+        let dist = (goal.x - start.x).hypot(goal.y - start.y);
+        let mut hold = dist / (0.6 * lim.v_forward.max(0.1)) / self.intervals_for(dist) as f64;
+        let mut best: Option<(Trajectory, Vec<TimedSample>)> = None;
+        for _pass in 0..2 {
+            let steer = search::StartSteer {
+                kappa: start_curvature,
+                speed: start.speed,
+                hold,
+            };
+            let found = match self.astar.search(
+                p0,
+                start_dir,
+                Some(steer),
+                (goal.x, goal.y, goal.heading),
+                obstacles,
+                &self.cover,
+                &set,
+                deadline,
+            ) {
+                Ok(f) => f,
+                Err(e) => return best.ok_or(e),
+            };
+            // Shortcuts (Dubins arcs of curvature at most 1 / radius) may start once the
+            // steering can reach any of their curvatures from the truck's.
+            let radius = SHORTCUT_RADIUS_FACTOR / set.max_kappa;
+            let reach_t = hold + (start_curvature.abs() + 1.0 / radius) / set.kappa_rate.max(1e-6);
+            let keep = search::ramp_prefix(&found.segments, start.speed, reach_t, &set)
+                .min(found.ramp_segments);
+            let segs = self.astar.shortcut(
+                p0,
+                &found.segments,
+                keep,
+                obstacles,
+                &self.cover,
+                &set,
+                radius,
+                SHORTCUT_TRIES,
+            );
+            // A second pass: with the ramp kept, the first pass's candidate ends fall elsewhere
+            // and can leave a stretch that a second look shortens (two_obstacles: warm J 66.9
+            // after one pass, 63.0 without the ramp).
+            let segs = self.astar.shortcut(
+                p0,
+                &segs,
+                keep,
+                obstacles,
+                &self.cover,
+                &set,
+                radius,
+                SHORTCUT_TRIES,
+            );
+            let dense = warm::densify((start.x, start.y, start.heading), &segs, 0.25);
+            let timed = warm::speed_profile(&dense, start.speed, goal.speed, &lim);
+            let length: f64 = segs.iter().map(|s| s.length).sum();
+            let n = intervals.unwrap_or_else(|| self.intervals_for(length));
+            let traj = warm::to_trajectory(&timed, n, self.ocp.wheelbase, self.ocp.delta_max);
+            let h = traj.h;
+            best = Some((traj, timed));
+            if h <= hold + 1e-6 && hold <= 1.5 * h {
+                break;
+            }
+            hold = 1.05 * h;
+        }
+        best.ok_or(SearchError::NotFound)
     }
 
-    /// Plans from `start` to `goal` over `obstacles` and writes the answer into `out`
-    /// (`points`, `count`, `status`, `objective`, `min_clearance_m`; the header fields are the
-    /// caller's).
+    /// Plans from `start` to `goal` over `obstacles`, the truck's steering straight (curvature
+    /// 0, as a scenario starts), and writes the answer into `out` (`points`, `count`, `status`,
+    /// `objective`, `min_clearance_m`; the header fields are the caller's).
     pub fn plan(
         &mut self,
         start: &Pose,
@@ -370,14 +505,52 @@ impl HighLevelPlanner {
         obstacles: &[MapObstacle],
         out: &mut PathMsg,
     ) -> PlanReport {
-        let circ = circles(obstacles);
-        self.plan_circles(start, goal, &circ, None, out)
+        self.plan_from(start, 0.0, goal, obstacles, out)
     }
 
-    /// [`Self::plan`] over circles, optionally from a given warm start (same start state).
+    /// [`Self::plan`] for a truck driving the curvature `start_curvature` [1/m]: the path's
+    /// first metres are reachable from it under the steering-rate limit
+    /// (`vehicle.max_curvature_rate_1pms`; see [`search`] and [`scp`]).
+    pub fn plan_from(
+        &mut self,
+        start: &Pose,
+        start_curvature: f64,
+        goal: &Pose,
+        obstacles: &[MapObstacle],
+        out: &mut PathMsg,
+    ) -> PlanReport {
+        let circ = circles(obstacles);
+        self.plan_inner(start, start_curvature, 0.0, goal, &circ, None, out)
+    }
+
+    /// [`Self::plan_from`] over circles, optionally from a given warm start (same start state).
     pub fn plan_circles(
         &mut self,
         start: &Pose,
+        start_curvature: f64,
+        goal: &Pose,
+        obstacles: &[Circle],
+        warm_start: Option<&Trajectory>,
+        out: &mut PathMsg,
+    ) -> PlanReport {
+        self.plan_inner(
+            start,
+            start_curvature,
+            0.0,
+            goal,
+            obstacles,
+            warm_start,
+            out,
+        )
+    }
+
+    /// The plan proper; `first_dir` restricts a standing truck's first motion (0: either).
+    #[allow(clippy::too_many_arguments)]
+    fn plan_inner(
+        &mut self,
+        start: &Pose,
+        start_curvature: f64,
+        first_dir: f64,
         goal: &Pose,
         obstacles: &[Circle],
         warm_start: Option<&Trajectory>,
@@ -398,6 +571,7 @@ impl HighLevelPlanner {
             || !obstacles
                 .iter()
                 .all(|o| o.x.is_finite() && o.y.is_finite() && o.r.is_finite())
+            || !start_curvature.is_finite()
         {
             rep.status = PathStatus::NoPath;
             out.status = PathStatus::NoPath;
@@ -438,7 +612,16 @@ impl HighLevelPlanner {
         let (warm, timed) = match warm_start {
             Some(w) => (w.clone(), Vec::new()),
             None => {
-                match self.warm_start(start, goal, obstacles, 1.0, None, t0 + budget.mul_f64(0.6)) {
+                match self.warm_start_dir(
+                    start,
+                    start_curvature,
+                    first_dir,
+                    goal,
+                    obstacles,
+                    1.0,
+                    None,
+                    t0 + budget.mul_f64(0.6),
+                ) {
                     Ok(w) => w,
                     Err(_) => {
                         rep.status = PathStatus::NoPath;
@@ -463,7 +646,8 @@ impl HighLevelPlanner {
         ];
         let fp = self.fp;
         let b = self.bounds;
-        let ocp = self.ocp;
+        let mut ocp = self.ocp;
+        ocp.start_kappa = Some(start_curvature);
         // Near an obstacle found late the start itself may be closer than the acceptance
         // clearance: accept down to 80 % of the start's own clearance then (never below 0).
         let c_start = collision::exact_clearance(
@@ -494,6 +678,10 @@ impl HighLevelPlanner {
             if !t.inputs.iter().all(|u| u[1].abs() <= ocp.delta_max + 1e-3) {
                 return None;
             }
+            // The first interval's curvature is reachable from the truck's (scp::solve).
+            if scp::start_curvature_excess(t, &ocp) > START_CURVATURE_TOLERANCE {
+                return None;
+            }
             let d = scp::dense(t, ocp.wheelbase, 8);
             let c = collision::dense_clearance(
                 &fp,
@@ -504,15 +692,7 @@ impl HighLevelPlanner {
             );
             (c >= accept).then(|| scp::objective(t, &ocp))
         };
-        let res = scp::solve(
-            &x0,
-            &xg,
-            obstacles,
-            &warm,
-            &self.ocp,
-            deadline,
-            &mut feasible,
-        );
+        let res = scp::solve(&x0, &xg, obstacles, &warm, &ocp, deadline, &mut feasible);
         rep.iterations = res.iterations as u32;
         rep.best_iteration = res.best_iteration as u32;
         rep.kkt_residual = res.kkt_residual;
@@ -686,7 +866,15 @@ impl HighLevelPlanner {
     }
 
     /// Algorithm 3 for one request: keep `current` when it is still good (`KeepCurrent`, no
-    /// points), otherwise plan from the request's ego estimate over its map.
+    /// points), otherwise plan from the request's ego estimate (pose, speed and curvature) over
+    /// its map.
+    ///
+    /// Livelock breaker (when switched on, [`Self::set_break_repeats`]): a `Stuck` or `OffPath` request from within [`REPEAT_RADIUS_M`] of the
+    /// place of the previous one (the truck has not moved since, whatever other requests came
+    /// in between) means the truck did not follow the last new path. A standing truck then gets
+    /// a path whose first motion is in the other direction than that path's (reverse after
+    /// forward, and back again at the next repeat), when one exists; otherwise the usual plan.
+    /// The decision depends only on the requests, so lockstep runs stay deterministic.
     pub fn handle_request(
         &mut self,
         req: &ipc_types::msg::PlanRequest,
@@ -696,9 +884,24 @@ impl HighLevelPlanner {
         out.request_id = req.request_id;
         out.effective_tick = req.effective_tick;
         out.map_version = req.map.version;
+        let pose = req.ego.pose;
+        let repeated_reason = matches!(req.reason, ReplanReason::Stuck | ReplanReason::OffPath);
+        let here = self
+            .repeat
+            .anchor
+            .is_some_and(|(x, y)| (pose.x - x).hypot(pose.y - y) < REPEAT_RADIUS_M);
+        if req.reason == ReplanReason::Initial {
+            self.repeat = RepeatGuard::default();
+        }
+        if !here {
+            self.repeat.anchor = repeated_reason.then_some((pose.x, pose.y));
+            self.repeat.repeats = 0;
+        } else if repeated_reason {
+            self.repeat.repeats += 1;
+        }
         if let Some(cur) = current {
             if !matches!(req.reason, ReplanReason::Initial | ReplanReason::Stuck)
-                && self.replan_reason(cur, &req.ego.pose, &req.map).is_none()
+                && self.replan_reason(cur, &pose, &req.map).is_none()
             {
                 out.count = 0;
                 out.status = PathStatus::KeepCurrent;
@@ -710,7 +913,38 @@ impl HighLevelPlanner {
                 };
             }
         }
-        self.plan(&req.ego.pose, &req.goal, req.map.obstacles(), out)
+        let circ = circles(req.map.obstacles());
+        let kappa = req.ego.curvature;
+        let forced = if self.break_repeats
+            && repeated_reason
+            && here
+            && self.repeat.repeats >= 1
+            && pose.speed.abs() <= STANDING_SPEED_MPS
+        {
+            -self.repeat.last_dir
+        } else {
+            0.0
+        };
+        let forced_plan = (forced != 0.0)
+            .then(|| {
+                let mut r = self.plan_inner(&pose, kappa, forced, &req.goal, &circ, None, out);
+                r.forced_dir = forced;
+                r
+            })
+            .filter(|r| r.status == PathStatus::NewPath);
+        let mut rep = match forced_plan {
+            Some(r) => r,
+            None => self.plan_inner(&pose, kappa, 0.0, &req.goal, &circ, None, out),
+        };
+        rep.repeats = if here && repeated_reason {
+            self.repeat.repeats
+        } else {
+            0
+        };
+        if rep.status == PathStatus::NewPath {
+            self.repeat.last_dir = first_direction(out);
+        }
+        rep
     }
 }
 

@@ -9,6 +9,18 @@
 //! input limits (4.5) and wheel-angle rate limit, lateral acceleration, the map bounds and the
 //! obstacle circles (4.2) inflated by the footprint's covering circles and the margin.
 //!
+//! The model (4.3)–(4.4) has no steering state, so the first interval's wheel angle would be
+//! free. With [`OcpSettings::start_kappa`] (the truck's curvature κ₀) it is tied to the truck's
+//! steering: `|tan δ₀ / l − κ₀| ≤ κ̇ t_r` with κ̇ the steering-rate limit and t_r =
+//! [`START_REACTION_S`] ([`start_curvature_excess`]), and the wheel-angle rate rows carry the
+//! envelope `|κ(t) − κ₀| ≤ κ̇ t` on from there. The first interval is held for h = T / N
+//! seconds, so a looser row (the heading a ramp from κ₀ reaches over the interval, κ̇ t̄ with
+//! t̄ ≈ h/2) would let the published path's first metres lie up to κ̇ h / 2 from κ₀, which the
+//! truck cannot follow point by point (up to a metre of lateral error at 3 m/s). A standing
+//! truck loses little: its first interval covers about a h² / 2 metres, or none when the
+//! optimiser lets it stand while the steering turns (a standing interval's wheel angle moves
+//! nothing, and the next one may differ by the rate limit).
+//!
 //! Each iteration linearises the dynamics about the current iterate, replaces each circle by a
 //! half-plane through the closest point of the chord between two consecutive covering-circle
 //! centres (both nodes of an interval must lie on the safe side of the same plane, so the
@@ -43,6 +55,10 @@ pub struct OcpSettings {
     pub delta_max: f64,
     /// Largest wheel-angle rate [rad/s].
     pub delta_rate_max: f64,
+    /// Steering-rate limit as a curvature rate [1/(m s)] (the start row).
+    pub kappa_rate: f64,
+    /// The truck's curvature at the start [1/m]; `None`: the first wheel angle is free.
+    pub start_kappa: Option<f64>,
     /// Largest lateral acceleration [m/s²].
     pub lateral_max: f64,
     /// Weight of T.
@@ -145,6 +161,22 @@ pub fn objective(t: &Trajectory, s: &OcpSettings) -> f64 {
         }
     }
     j
+}
+
+/// Time [s] the steering is given to reach the first interval's curvature from the truck's
+/// (about its actuator lag, `vehicle.t_steer_s` = 0.3 s): 0.2 s at 0.19 1/(m s) is 0.038 1/m.
+pub const START_REACTION_S: f64 = 0.2;
+
+/// How far [1/m] the first interval's curvature of `t` lies outside what the truck reaches from
+/// [`OcpSettings::start_kappa`]: `|tan δ₀ / l − κ₀| − κ̇ t_r` (module documentation); negative
+/// inside, 0 without a start curvature.
+pub fn start_curvature_excess(t: &Trajectory, s: &OcpSettings) -> f64 {
+    match (s.start_kappa, t.inputs.first()) {
+        (Some(k0), Some(u)) => {
+            (u[1].tan() / s.wheelbase - k0).abs() - s.kappa_rate * START_REACTION_S
+        }
+        _ => 0.0,
+    }
 }
 
 fn chord_dist(ax: f64, ay: f64, bx: f64, by: f64, o: &Circle) -> (f64, f64, f64) {
@@ -276,6 +308,10 @@ fn segment_violation(t: &Trajectory, k: usize, obs: &[Circle], s: &OcpSettings) 
         v = v.max((vm * vm * td).abs() - s.lateral_max);
     }
     v = v.max(x1[3] - s.v_max).max(s.v_min - x1[3]);
+    if k == 0 {
+        // In wheel-angle units, like the rate rows.
+        v = v.max(s.wheelbase * start_curvature_excess(t, s));
+    }
     if k + 1 < t.inputs.len() {
         v = v.max((t.inputs[k + 1][1] - t.inputs[k][1]).abs() - s.delta_rate_max * t.h);
     }
@@ -567,6 +603,17 @@ pub fn solve(
                     0.0,
                 );
             }
+        }
+        // The first wheel angle against the truck's steering (module documentation), in
+        // wheel-angle units: l (tan δ̄ / l + sec²δ̄ / l (δ₀ − δ̄) − κ₀) within ±l κ̇ t_r, elastic
+        // on the first interval's slack.
+        if let Some(k0) = s.start_kappa {
+            let db = cur.inputs[0][1];
+            let sec2 = 1.0 / (db.cos() * db.cos());
+            let reach = l * s.kappa_rate * START_REACTION_S;
+            let c = l * k0 - db.tan() + sec2 * db;
+            le.row(&[(iu(0, 1), sec2), (isg(0), -1.0)], c + reach);
+            le.row(&[(iu(0, 1), -sec2), (isg(0), -1.0)], reach - c);
         }
         le.row(&[(ih, 1.0)], h_max);
         le.row(&[(ih, -1.0)], -h_min);

@@ -6,6 +6,16 @@
 //! the obstacles grown by `margin + rear overhang` (the reference point can come no closer), so
 //! it never overestimates the true cost of driving forward. The result is a collision-free,
 //! kinematically feasible path (curvature within the limit) made of constant-curvature segments.
+//!
+//! The path starts from the truck's steering ([`StartSteer`]): it keeps the truck's curvature
+//! for [`StartSteer::hold`] seconds (the optimiser's first interval, whose wheel angle is tied to
+//! the truck's, see [`super::scp`]), then, until the steering could have swung across its whole
+//! range ([`SearchSettings::steer_swing`]), every primitive is a *ramp* from its parent's end
+//! curvature toward one of the primitive curvatures, at most as steep as the steering-rate limit
+//! allows over the least time the truck can take to drive it (full acceleration from its speed,
+//! from rest after a change of direction; the real speed profile is slower, so the real rate is
+//! lower). So the first metres of every path are reachable from the curvature the truck has
+//! (issue 15: a re-plan at +0.15 1/m used to start at −0.16 1/m, 1.7 s of steering away).
 
 use super::collision::{Bounds, Circle, Cover};
 use std::cmp::Ordering;
@@ -70,6 +80,74 @@ pub struct SearchSettings {
     pub rear_overhang: f64,
     /// Clearance kept from the map bounds [m].
     pub bound_margin: f64,
+    /// Steering-rate limit as a curvature rate [1/(m s)] (the start ramps).
+    pub kappa_rate: f64,
+    /// Largest acceleration of the speed profile [m/s²] (least time of a start ramp).
+    pub accel: f64,
+    /// Forward speed limit of the speed profile [m/s].
+    pub v_forward: f64,
+    /// Reverse speed limit (magnitude) of the speed profile [m/s].
+    pub v_reverse: f64,
+}
+
+impl SearchSettings {
+    /// Time for the steering to swing across the search's whole curvature range [s]: after the
+    /// start's hold and this, the start's steering no longer restricts the primitives.
+    pub fn steer_swing(&self) -> f64 {
+        if self.kappa_rate > 0.0 {
+            2.0 * self.max_kappa / self.kappa_rate
+        } else {
+            0.0
+        }
+    }
+
+    /// Least time to drive `s` metres starting at speed `v` (magnitude) in direction `dir`: full
+    /// acceleration up to the direction's speed limit. Returns `(time, end speed)`.
+    fn least_time(&self, v: f64, s: f64, dir: f64) -> (f64, f64) {
+        let cap = if dir > 0.0 {
+            self.v_forward
+        } else {
+            self.v_reverse
+        }
+        .max(v);
+        let a = self.accel.max(1e-6);
+        let v1 = (v * v + 2.0 * a * s).sqrt();
+        if v1 <= cap {
+            ((v1 - v) / a, v1)
+        } else {
+            let s_acc = (cap * cap - v * v) / (2.0 * a);
+            ((cap - v) / a + (s - s_acc) / cap.max(1e-6), cap)
+        }
+    }
+}
+
+/// The truck's steering and speed where a search starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartSteer {
+    /// Curvature the truck drives [1/m].
+    pub kappa: f64,
+    /// Signed speed [m/s].
+    pub speed: f64,
+    /// The curvature is kept for this long (least time) before it may change [s].
+    pub hold: f64,
+}
+
+/// Constant-curvature pieces of one start ramp primitive.
+pub const RAMP_PIECES: usize = 4;
+
+/// A curvature-continuous start path may jump at most this much into an analytic (Dubins)
+/// expansion before the steering horizon [1/m].
+const RAMP_JUMP_TOLERANCE: f64 = 0.01;
+
+/// A search result: the segments from the start, and how many of the first ones belong to the
+/// start's steering ramp (they start before the hold and [`SearchSettings::steer_swing`]; the shortcut
+/// pass leaves them alone).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchPath {
+    /// Segments from the start.
+    pub segments: Vec<Segment>,
+    /// Leading segments that make the start ramp.
+    pub ramp_segments: usize,
 }
 
 /// Why the search gave up.
@@ -93,7 +171,14 @@ struct Node {
     g: f64,
     parent: u32,
     dir: f64,
+    /// Curvature at the node (end of its primitive).
     kappa: f64,
+    /// Least time from the start to here [s].
+    t: f64,
+    /// Largest speed (magnitude) the truck can have here [m/s].
+    v: f64,
+    /// Index into the ramp pieces when the node's primitive is a start ramp, else `u32::MAX`.
+    ramp: u32,
 }
 
 #[derive(PartialEq)]
@@ -128,6 +213,8 @@ pub struct HybridAStar {
     /// largest value any test compares it with (see [`Self::build_field`]).
     dfield: Vec<f32>,
     nodes: Vec<Node>,
+    /// Piece curvatures of the start-ramp primitives.
+    ramps: Vec<[f64; RAMP_PIECES]>,
     open: BinaryHeap<Open>,
     dij: BinaryHeap<Open>,
 }
@@ -150,6 +237,7 @@ impl HybridAStar {
             hny: ny.div_ceil(HK),
             dfield: vec![0.0; nx * ny],
             nodes: Vec::with_capacity(1 << 14),
+            ramps: Vec::with_capacity(256),
             open: BinaryHeap::with_capacity(1 << 14),
             dij: BinaryHeap::with_capacity(1 << 12),
         }
@@ -329,18 +417,21 @@ impl HybridAStar {
     }
 
     /// Searches a path from `start` to `goal` (poses `(x, y, ψ)`); `start_dir` restricts the
-    /// first primitive's direction (0: either). Returns the segments from `start`.
+    /// first primitive's direction (0: either). With `steer` the first primitives ramp from the
+    /// truck's curvature at the steering-rate limit (module documentation); without it the
+    /// first primitive may take any curvature.
     #[allow(clippy::too_many_arguments)]
     pub fn search(
         &mut self,
         start: (f64, f64, f64),
         start_dir: f64,
+        steer: Option<StartSteer>,
         goal: (f64, f64, f64),
         obstacles: &[Circle],
         cover: &Cover,
         s: &SearchSettings,
         deadline: std::time::Instant,
-    ) -> Result<Vec<Segment>, SearchError> {
+    ) -> Result<SearchPath, SearchError> {
         let b = self.b;
         if !cover.pose_free(
             start.0,
@@ -375,6 +466,7 @@ impl HybridAStar {
             self.gen = 1;
         }
         self.nodes.clear();
+        self.ramps.clear();
         self.open.clear();
         let res = s.resolution;
         let nb = s.heading_bins;
@@ -383,6 +475,9 @@ impl HybridAStar {
             let t = psi.rem_euclid(2.0 * PI) / (2.0 * PI) * nb as f64;
             Some(c * nb + (t as usize).min(nb - 1))
         };
+        let horizon = steer.map_or(0.0, |st| st.hold.max(0.0) + s.steer_swing());
+        let hold = steer.map_or(0.0, |st| st.hold.max(0.0));
+        let start_speed = steer.map_or(0.0, |st| st.speed);
         self.nodes.push(Node {
             x: start.0,
             y: start.1,
@@ -390,13 +485,33 @@ impl HybridAStar {
             g: 0.0,
             parent: u32::MAX,
             dir: if start_dir == 0.0 { 0.0 } else { start_dir },
-            kappa: 0.0,
+            kappa: steer.map_or(0.0, |st| st.kappa),
+            t: 0.0,
+            v: start_speed.abs(),
+            ramp: u32::MAX,
         });
+        // Speed (magnitude) at which a primitive in direction `dir` leaves node `n`: from rest
+        // after a change of direction (or leaving a standstill the other way).
+        let v_in = |n: &Node, dir: f64| -> f64 {
+            if n.parent == u32::MAX {
+                if start_speed * dir > 0.0 {
+                    start_speed.abs()
+                } else {
+                    0.0
+                }
+            } else if n.dir == dir {
+                n.v
+            } else {
+                0.0
+            }
+        };
         self.open
             .push(Open(self.h(start.0, start.1, goal.0, goal.1, res), 0));
         let r_min = 1.0 / s.max_kappa;
         let mut expansions = 0usize;
         let sub = ((s.step / 0.5).ceil() as usize).max(1);
+        let piece = s.step / RAMP_PIECES as f64;
+        let piece_sub = ((piece / 0.5).ceil() as usize).max(1);
         let mut solution: Option<(f64, u32, [Segment; 3])> = None;
         let mut first_found = 0usize;
         while let Some(Open(f_pop, idx)) = self.open.pop() {
@@ -422,6 +537,7 @@ impl HybridAStar {
                     break;
                 }
             }
+            let ramping = n.t < horizon;
             // Analytic expansion: every node near the goal, every 8th further away.
             let dgoal = (n.x - goal.0).hypot(n.y - goal.1);
             if dgoal < 4.0 * r_min + 10.0 || expansions.is_multiple_of(8) {
@@ -433,6 +549,13 @@ impl HybridAStar {
                         continue;
                     }
                     if let Some(segs) = dubins((n.x, n.y, n.psi), goal, r_min, dir) {
+                        // Before the steering horizon the Dubins path must continue the
+                        // node's curvature until the horizon.
+                        if ramping
+                            && !continues_curvature(&segs, n.kappa, n.t, v_in(&n, dir), horizon, s)
+                        {
+                            continue;
+                        }
                         let len: f64 = segs.iter().map(|q| q.length).sum();
                         let cost = n.g
                             + len * if dir < 0.0 { s.reverse_factor } else { 1.0 }
@@ -460,22 +583,92 @@ impl HybridAStar {
                 if n.parent == u32::MAX && start_dir != 0.0 && dir != start_dir {
                     continue;
                 }
-                for ci in 0..s.n_curvatures {
-                    let kappa = if s.n_curvatures == 1 {
+                let v0 = v_in(&n, dir);
+                // Ramp targets: the primitive curvatures, and (while ramping) holding the
+                // node's own curvature.
+                let n_targets = s.n_curvatures + usize::from(ramping);
+                let mut ramp_ends: Vec<(f64, f64)> = Vec::new();
+                for ci in 0..n_targets {
+                    let kappa = if ci == s.n_curvatures {
+                        n.kappa.clamp(-s.max_kappa, s.max_kappa)
+                    } else if s.n_curvatures == 1 {
                         0.0
                     } else {
                         -s.max_kappa + 2.0 * s.max_kappa * ci as f64 / (s.n_curvatures - 1) as f64
                     };
                     let mut ok = true;
                     let mut p = (n.x, n.y, n.psi);
-                    for i in 1..=sub {
-                        p = arc(n.x, n.y, n.psi, kappa, dir * s.step * i as f64 / sub as f64);
-                        if !cover.pose_free(p.0, p.1, p.2, obstacles, &b, s.margin, s.bound_margin)
-                        {
-                            ok = false;
-                            break;
+                    let (kappa_end, t_end, v_end, pieces) = if ramping {
+                        let mut pieces = [0.0; RAMP_PIECES];
+                        let (mut kc, mut t, mut v) = (n.kappa, n.t, v0);
+                        'ramp: for pc in pieces.iter_mut() {
+                            let (dt, v1) = s.least_time(v, piece, dir);
+                            // The part of the piece after the hold may ramp.
+                            let ramp_t = (t + dt - t.max(hold)).clamp(0.0, dt);
+                            let dk =
+                                (kappa - kc).clamp(-s.kappa_rate * ramp_t, s.kappa_rate * ramp_t);
+                            // The curvature's mean over the piece.
+                            *pc = if dt > 1e-12 {
+                                kc + 0.5 * dk * ramp_t / dt
+                            } else {
+                                kc
+                            };
+                            for i in 1..=piece_sub {
+                                let r = arc(
+                                    p.0,
+                                    p.1,
+                                    p.2,
+                                    *pc,
+                                    dir * piece * i as f64 / piece_sub as f64,
+                                );
+                                if !cover.pose_free(
+                                    r.0,
+                                    r.1,
+                                    r.2,
+                                    obstacles,
+                                    &b,
+                                    s.margin,
+                                    s.bound_margin,
+                                ) {
+                                    ok = false;
+                                    break 'ramp;
+                                }
+                            }
+                            p = arc(p.0, p.1, p.2, *pc, dir * piece);
+                            kc += dk;
+                            t += dt;
+                            v = v1;
                         }
-                    }
+                        // Targets that the steering cannot tell apart give the same ramp.
+                        let e = (kc, pieces[RAMP_PIECES - 1]);
+                        if ok
+                            && ramp_ends
+                                .iter()
+                                .any(|q| (q.0 - e.0).abs() < 1e-9 && (q.1 - e.1).abs() < 1e-9)
+                        {
+                            continue;
+                        }
+                        ramp_ends.push(e);
+                        (kc, t, v, Some(pieces))
+                    } else {
+                        for i in 1..=sub {
+                            p = arc(n.x, n.y, n.psi, kappa, dir * s.step * i as f64 / sub as f64);
+                            if !cover.pose_free(
+                                p.0,
+                                p.1,
+                                p.2,
+                                obstacles,
+                                &b,
+                                s.margin,
+                                s.bound_margin,
+                            ) {
+                                ok = false;
+                                break;
+                            }
+                        }
+                        let (dt, v1) = s.least_time(v0, s.step, dir);
+                        (kappa, n.t + dt, v1, None)
+                    };
                     if !ok {
                         continue;
                     }
@@ -487,14 +680,21 @@ impl HybridAStar {
                         g += s.switch_cost;
                     }
                     // Mild preference for straight and steady steering.
-                    g +=
-                        s.step * (0.05 * kappa.abs() + 0.3 * (kappa - n.kappa).abs()) / s.max_kappa;
+                    g += s.step * (0.05 * kappa_end.abs() + 0.3 * (kappa_end - n.kappa).abs())
+                        / s.max_kappa;
                     if self.stamp[k2] == self.gen && self.nodes[self.best[k2] as usize].g <= g {
                         continue;
                     }
                     self.stamp[k2] = self.gen;
                     let id = self.nodes.len() as u32;
                     self.best[k2] = id;
+                    let ramp = match pieces {
+                        Some(pc) => {
+                            self.ramps.push(pc);
+                            (self.ramps.len() - 1) as u32
+                        }
+                        None => u32::MAX,
+                    };
                     self.nodes.push(Node {
                         x: p.0,
                         y: p.1,
@@ -502,7 +702,10 @@ impl HybridAStar {
                         g,
                         parent: idx,
                         dir,
-                        kappa,
+                        kappa: kappa_end,
+                        t: t_end,
+                        v: v_end,
+                        ramp,
                     });
                     // Weighted A* (ε = 1.5): a good, fast warm start is what is needed here.
                     let f = g + 1.5 * self.h(p.0, p.1, goal.0, goal.1, res);
@@ -514,7 +717,14 @@ impl HybridAStar {
             Some((_, idx, segs)) => {
                 let mut out = self.reconstruct(idx, s.step);
                 out.extend(segs.iter().filter(|q| q.length > 1e-9));
-                Ok(out)
+                let ramp_segments = match steer {
+                    Some(st) => ramp_prefix(&out, st.speed, horizon, s),
+                    None => 0,
+                };
+                Ok(SearchPath {
+                    segments: out,
+                    ramp_segments,
+                })
             }
             None => Err(SearchError::NotFound),
         }
@@ -525,12 +735,14 @@ impl HybridAStar {
     /// that a collision-free Dubins path of turning radius `radius` drives in less distance is
     /// replaced by that Dubins path. The weighted search's detours and grid-snapped wiggles
     /// would otherwise cost the optimiser many trust-region steps to pull straight. At most
-    /// `tries` candidate stretches are checked per pose.
+    /// `tries` candidate stretches are checked per pose. The first `keep` segments (the start's
+    /// steering ramp, [`SearchPath::ramp_segments`]) are kept as they are.
     #[allow(clippy::too_many_arguments)]
     pub fn shortcut(
         &self,
         start: (f64, f64, f64),
         segs: &[Segment],
+        keep: usize,
         obstacles: &[Circle],
         cover: &Cover,
         s: &SearchSettings,
@@ -546,7 +758,9 @@ impl HybridAStar {
             poses.push(p);
         }
         let mut out = Vec::with_capacity(m);
-        let mut i = 0;
+        let keep = keep.min(m);
+        out.extend_from_slice(&segs[..keep]);
+        let mut i = keep;
         while i < m {
             let dir = segs[i].dir;
             let mut e = i;
@@ -589,16 +803,77 @@ impl HybridAStar {
         let mut segs = Vec::new();
         while self.nodes[idx as usize].parent != u32::MAX {
             let n = self.nodes[idx as usize];
-            segs.push(Segment {
-                dir: n.dir,
-                kappa: n.kappa,
-                length: step,
-            });
+            if n.ramp == u32::MAX {
+                segs.push(Segment {
+                    dir: n.dir,
+                    kappa: n.kappa,
+                    length: step,
+                });
+            } else {
+                for &kappa in self.ramps[n.ramp as usize].iter().rev() {
+                    segs.push(Segment {
+                        dir: n.dir,
+                        kappa,
+                        length: step / RAMP_PIECES as f64,
+                    });
+                }
+            }
             idx = n.parent;
         }
         segs.reverse();
         segs
     }
+}
+
+/// Segments at the start of `segs` that begin before `horizon` seconds (least time, from the
+/// start speed `speed`; from rest after a change of direction).
+pub fn ramp_prefix(segs: &[Segment], speed: f64, horizon: f64, s: &SearchSettings) -> usize {
+    let mut t = 0.0;
+    let mut v = speed.abs();
+    let mut prev_dir = if speed.abs() > 0.0 {
+        speed.signum()
+    } else {
+        0.0
+    };
+    for (i, q) in segs.iter().enumerate() {
+        if t >= horizon {
+            return i;
+        }
+        if q.dir != prev_dir {
+            v = 0.0;
+        }
+        let (dt, v1) = s.least_time(v, q.length, q.dir);
+        t += dt;
+        v = v1;
+        prev_dir = q.dir;
+    }
+    segs.len()
+}
+
+/// `true` when every segment of `segs` that starts before `horizon` keeps the curvature `kappa`
+/// (within [`RAMP_JUMP_TOLERANCE`]), driving from a node reached at least `t` seconds after the
+/// start at speed `v`.
+fn continues_curvature(
+    segs: &[Segment],
+    kappa: f64,
+    t: f64,
+    v: f64,
+    horizon: f64,
+    s: &SearchSettings,
+) -> bool {
+    let (mut t, mut v) = (t, v);
+    for q in segs.iter().filter(|q| q.length > 1e-9) {
+        if t >= horizon {
+            return true;
+        }
+        if (q.kappa - kappa).abs() > RAMP_JUMP_TOLERANCE {
+            return false;
+        }
+        let (dt, v1) = s.least_time(v, q.length, q.dir);
+        t += dt;
+        v = v1;
+    }
+    true
 }
 
 /// True when every pose along `segs` (sampled every 0.5 m) is free.
