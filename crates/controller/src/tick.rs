@@ -22,6 +22,11 @@ use ipc_types::{
     PlanRequest, Pose, ReplanReason, SensorFrame, Source, SupervisorReason,
 };
 
+/// Before its first plan, a standing truck waits (at most the map's confirmation age) for the
+/// static candidates within this distance to be confirmed on the map [m]: a first plan over an
+/// empty map drives into what the radar has seen but not yet confirmed.
+pub const INITIAL_LOOK_M: f64 = 25.0;
+
 /// What can go wrong at set-up.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum InitError {
@@ -78,6 +83,9 @@ pub struct ControllerCore {
     min_interval_ticks: u64,
     /// Longest wait for a settled estimate before the first request [ticks].
     initial_wait_ticks: u64,
+    /// Shortest wait before the first request: the map's confirmation age plus two radar
+    /// scans [ticks].
+    initial_look_ticks: u64,
     /// The first tick seen.
     first_tick: Option<u64>,
     estimator: Box<Estimator>,
@@ -144,6 +152,10 @@ impl ControllerCore {
             latency_ticks: (params.planner.planning_latency_s * rate).round() as u64,
             min_interval_ticks: (params.controller.replan.min_interval_s * rate).round() as u64,
             initial_wait_ticks: (params.controller.replan.initial_max_wait_s * rate).round() as u64,
+            initial_look_ticks: ((params.controller.estimator.map.confirm_min_age_s
+                + 2.0 / loaded.params.sensors.radar.rate_hz.max(1.0))
+                * rate)
+                .ceil() as u64,
             first_tick: None,
             estimator: Box::new(
                 Estimator::new(&EstimatorSetup::from_loaded(&params, s))
@@ -275,11 +287,29 @@ impl ControllerCore {
                 .last_request_tick
                 .is_none_or(|t| tick >= t + self.min_interval_ticks);
             let reason = if self.last_request_tick.is_none() {
-                // Localised first: the plan starts at the estimate.
+                // Localised first: the plan starts at the estimate. And the radar has looked
+                // long enough for everything in view at the start to be confirmed on the map
+                // (a first plan over candidates not yet mapped drives into them).
                 let settled = self.est.ego.position_std_m
                     <= self.params.controller.replan.initial_position_std_m;
                 let first = *self.first_tick.get_or_insert(tick);
-                (settled || tick >= first + self.initial_wait_ticks)
+                // Looked long enough: no static-looking candidate near the truck is still
+                // waiting for its confirmation, or the confirmation age has passed. (A truck
+                // that starts at speed cannot stand and look: it plans at once.)
+                let e = self.est.ego.pose;
+                let mut pending = false;
+                let reach2 = INITIAL_LOOK_M * INITIAL_LOOK_M;
+                self.estimator.map().for_each_static_candidate(
+                    self.params.controller.supervisor.candidate_min_hits,
+                    |x, y, r| {
+                        let d = (x - e.x).hypot(y - e.y) - r;
+                        pending |= d * d.abs() < reach2;
+                    },
+                );
+                let looked = !pending
+                    || tick >= first + self.initial_look_ticks
+                    || e.speed.abs() >= crate::mpc::STANDING_SPEED_MPS;
+                ((settled && looked) || tick >= first + self.initial_wait_ticks)
                     .then_some(ReplanReason::Initial)
             } else if !interval_ok || self.gave_up {
                 None
@@ -466,8 +496,11 @@ impl ControllerCore {
         self.last_curvature = a.curvature_demand_1pm;
         let p = self.est.ego.pose;
         let standing = p.speed.abs() < crate::mpc::STANDING_SPEED_MPS;
-        let away = (p.x - self.goal.x).hypot(p.y - self.goal.y)
-            > 2.0 * self.params.controller.goal.position_m;
+        // Not arrived: outside the goal's position or heading tolerance (a truck that stopped
+        // 1.2 m short of a 1 m tolerance must approach again, not wait for the timeout).
+        let g = &self.params.controller.goal;
+        let away = (p.x - self.goal.x).hypot(p.y - self.goal.y) > g.position_m
+            || ipc_types::geometry::wrap_angle(p.heading - self.goal.heading).abs() > g.heading_rad;
         self.stuck_ticks = if standing && away {
             self.stuck_ticks + 1
         } else {

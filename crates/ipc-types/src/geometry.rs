@@ -44,6 +44,22 @@ impl Footprint {
     }
 }
 
+/// True when some part of the circle `(dx, dy, r)` (centre relative to the sensor) lies inside a
+/// sensor's field of view: nearest point within `range_m`, and the circle's angular extent
+/// (its centre's bearing from `heading`, ± asin(r / d)) overlapping ±`half_fov`. A big obstacle
+/// beside the truck is seen by the part of it that is in the beam, not only once its centre is.
+pub fn circle_in_view(dx: f64, dy: f64, r: f64, heading: f64, range_m: f64, half_fov: f64) -> bool {
+    let d = dx.hypot(dy);
+    if d - r > range_m {
+        return false;
+    }
+    if d <= r {
+        return true;
+    }
+    let bearing = wrap_angle(dy.atan2(dx) - heading);
+    bearing.abs() - (r / d).asin() <= half_fov
+}
+
 /// Mean Earth radius used by the flat-Earth conversion [m] (WGS84 semi-major axis).
 pub const EARTH_RADIUS_M: f64 = 6_378_137.0;
 

@@ -647,6 +647,37 @@ impl Outcome {
     }
 }
 
+/// Where and how a collision happened: the truth at the sub-step the footprint first touched
+/// an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct CollisionInfo {
+    /// Sim time [ns].
+    pub t_ns: u64,
+    /// Index of the obstacle in the scenario's world (static ones first, then moving ones).
+    pub obstacle: u32,
+    /// The obstacle moves.
+    pub moving: bool,
+    /// The truck was at fault (see [`Truth::collisions_at_fault`]).
+    pub at_fault: bool,
+    /// True when a collision happened.
+    pub valid: bool,
+    /// Truck pose and speed at contact.
+    pub x: f64,
+    /// Y [m].
+    pub y: f64,
+    /// Heading [rad].
+    pub heading: f64,
+    /// Speed [m/s].
+    pub speed: f64,
+    /// Obstacle centre and radius at contact [m].
+    pub obstacle_x: f64,
+    /// Y [m].
+    pub obstacle_y: f64,
+    /// Radius [m].
+    pub obstacle_radius: f64,
+}
+
 /// The truck's true state: the 7 states of section 2.3.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
@@ -713,6 +744,8 @@ pub struct Truth {
     /// running into a truck that had stood still (|v| ≤ [`STANDSTILL_SPEED_MPS`] for at least
     /// [`STANDSTILL_MIN_S`]).
     pub collisions_at_fault: u32,
+    /// The first collision of the run (`valid` false before one).
+    pub first_collision: CollisionInfo,
     /// Valid entries in `obstacles`.
     pub obstacle_count: u32,
     /// Outcome so far; not `Running` in the last message of a run.
@@ -736,6 +769,7 @@ impl Default for Truth {
             path_length_m: 0.0,
             collisions: 0,
             collisions_at_fault: 0,
+            first_collision: CollisionInfo::default(),
             obstacle_count: 0,
             outcome: Outcome::Running,
             stale_commands: 0,

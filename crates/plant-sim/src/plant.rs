@@ -45,8 +45,8 @@ use crate::world::World;
 use config::{Goal, Params, Scenario};
 use ipc_types::geometry::{wrap_angle, Footprint};
 use ipc_types::{
-    Actuation, ActuationMode, Header, Outcome, SensorFrame, Source, TruckState, Truth,
-    MAX_WORLD_OBSTACLES, STANDSTILL_MIN_S, STANDSTILL_SPEED_MPS,
+    Actuation, ActuationMode, CollisionInfo, Header, Outcome, SensorFrame, Source, TruckState,
+    Truth, MAX_WORLD_OBSTACLES, STANDSTILL_MIN_S, STANDSTILL_SPEED_MPS,
 };
 
 /// Longest integration sub-step [ns] (200 Hz, issue 2).
@@ -140,6 +140,8 @@ pub struct Plant {
     collided: bool,
     /// The controller declared no path (mode `NoPath`).
     no_path: bool,
+    /// The first collision.
+    first_collision: CollisionInfo,
     outcome: Outcome,
     stale_commands: u32,
     initial_done: bool,
@@ -242,6 +244,7 @@ impl Plant {
             in_collision: [false; MAX_WORLD_OBSTACLES],
             collided: false,
             no_path: false,
+            first_collision: CollisionInfo::default(),
             outcome: Outcome::Running,
             stale_commands: 0,
             initial_done: false,
@@ -393,8 +396,25 @@ impl Plant {
             let hit = d < 0.0;
             if hit && !self.in_collision[i] {
                 self.collisions = self.collisions.saturating_add(1);
-                if !(standing && self.world.is_moving(i)) {
+                let at_fault = !(standing && self.world.is_moving(i));
+                if at_fault {
                     self.collisions_at_fault = self.collisions_at_fault.saturating_add(1);
+                }
+                if !self.first_collision.valid {
+                    self.first_collision = CollisionInfo {
+                        t_ns: self.t_ns,
+                        obstacle: i as u32,
+                        moving: self.world.is_moving(i),
+                        at_fault,
+                        valid: true,
+                        x: s.x,
+                        y: s.y,
+                        heading: s.psi,
+                        speed: s.v,
+                        obstacle_x: o.x,
+                        obstacle_y: o.y,
+                        obstacle_radius: o.radius,
+                    };
                 }
                 self.collided = true;
             }
@@ -429,6 +449,7 @@ impl Plant {
         truth.min_clearance_moving_m = self.min_clearance_kind[1];
         truth.path_length_m = self.path_length;
         truth.collisions = self.collisions;
+        truth.first_collision = self.first_collision;
         truth.collisions_at_fault = self.collisions_at_fault;
         truth.outcome = self.outcome;
         truth.stale_commands = self.stale_commands;

@@ -9,7 +9,9 @@
 //!   the slope's `g sin α` is not added to the longitudinal value.
 //! - Radar (2.2.2): mounted `mount_x_m` ahead of the rear axle on the centre line, facing the
 //!   heading. An active obstacle (static or moving) is detected when the nearest point of its
-//!   circle is within `range_m` of the radar and its centre's bearing is within ±fov/2. Each
+//!   circle is within `range_m` of the radar and some part of it is within ±fov/2 (its centre's
+//!   bearing less its angular half-width asin(r/d): a big obstacle beside the truck reflects
+//!   from the part in the beam). Each
 //!   detection reports range to the nearest point, bearing of the centre, range rate (rate of
 //!   change of that range, from both velocities including the radar's yaw-induced lateral
 //!   velocity) and radius, each plus noise; the list is ordered nearest first (by the reported
@@ -371,7 +373,7 @@ impl Sensors {
             let d = dx.hypot(dy);
             let range = (d - o.radius).max(0.0);
             let bearing = wrap_angle(dy.atan2(dx) - st.psi);
-            if range > r.range_m || bearing.abs() > half_fov {
+            if !ipc_types::geometry::circle_in_view(dx, dy, o.radius, st.psi, r.range_m, half_fov) {
                 continue;
             }
             let range_rate = if d > 0.0 {

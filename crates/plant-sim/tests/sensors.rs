@@ -42,9 +42,10 @@ fn radar_sees_only_inside_range_and_field_of_view() {
         (79.9, 0.3, 1.0, true),
         (80.1, -0.3, 1.0, false),  // just beyond the range
         (20.0, 0.78, 0.5, true),   // just inside the field of view
-        (20.0, -0.80, 0.5, false), // just outside it
+        (20.0, -0.82, 0.5, false), // just outside it (its edge too: asin(0.5 / 20.5) = 0.024)
         (30.0, PI, 1.0, false),    // behind
-        (5.0, 1.0, 10.0, false),   // its edge reaches into the beam, its centre does not
+        (5.0, 1.0, 10.0, true),    // its edge reaches into the beam, its centre does not: seen
+        (5.0, 1.4, 1.0, false),    // a small one beside the truck, wholly outside the beam
     ];
     let mut text = String::from(common::NO_NOISE);
     for &(r, b, rad, _) in &cases {
@@ -69,8 +70,8 @@ fn radar_sees_only_inside_range_and_field_of_view() {
     let l =
         common::scenario(&(text.replace("[sensors.radar]\n", "[sensors.radar]\ncapacity = 2\n")));
     let f = &frames(&l, 0)[0];
-    assert_eq!((f.radar.count, f.radar.overflow), (2, 1));
-    assert!((f.radar.detections()[1].range_m - 24.4).abs() < 1e-9);
+    assert_eq!((f.radar.count, f.radar.overflow), (2, 2));
+    assert!((f.radar.detections()[1].range_m - 20.0).abs() < 1e-9);
 }
 
 #[test]

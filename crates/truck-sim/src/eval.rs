@@ -49,6 +49,8 @@ pub struct RunRecord {
     pub path_msgs: Vec<Box<PathMsg>>,
     /// Plan requests seen.
     pub requests: u64,
+    /// Of those by reason: initial, map changed, off path, stuck.
+    pub requests_by_reason: [u64; 4],
     /// Answers by status: new, keep, none.
     pub answers: [u64; 3],
     /// Controller step times [ns].
@@ -158,8 +160,9 @@ impl RunRecord {
     }
 
     /// Takes one plan request.
-    pub fn on_request(&mut self, _r: &PlanRequest) {
+    pub fn on_request(&mut self, r: &PlanRequest) {
         self.requests += 1;
+        self.requests_by_reason[r.reason as usize] += 1;
     }
 
     /// Takes one controller timing message.
@@ -234,6 +237,8 @@ pub struct Report {
     /// Of those, the ones the truck is at fault for: all but a moving obstacle running into a
     /// truck that had stood still (≤ 0.1 m/s for ≥ 0.5 s), nuPlan's rule.
     pub collisions_at_fault: u32,
+    /// The first collision (`null` without one): time, obstacle, truck pose and speed.
+    pub first_collision: Option<CollisionReport>,
     /// Ticks the plant ran without a fresh command.
     pub stale_commands: u32,
     /// Controller figures.
@@ -340,6 +345,47 @@ pub struct ControllerReport {
     pub supervisor_us: Percentiles,
 }
 
+/// Plan requests by reason.
+#[derive(Debug, Serialize)]
+pub struct RequestReasons {
+    /// The first plan.
+    pub initial: u64,
+    /// The map changed.
+    pub map_changed: u64,
+    /// The truck was off its path.
+    pub off_path: u64,
+    /// The truck stood still away from the goal (or after a `no_path` answer).
+    pub stuck: u64,
+}
+
+/// The first collision of a run.
+#[derive(Debug, Serialize)]
+pub struct CollisionReport {
+    /// Sim time [s].
+    pub t_s: f64,
+    /// Index into the scenario's obstacles: `static_obstacle[i]`, or `moving_obstacle[i − n]`
+    /// for n static ones.
+    pub obstacle_index: u32,
+    /// A moving obstacle.
+    pub moving: bool,
+    /// The truck was at fault.
+    pub at_fault: bool,
+    /// Truck pose at contact.
+    pub x: f64,
+    /// Y [m].
+    pub y: f64,
+    /// Heading [rad].
+    pub heading: f64,
+    /// Speed at contact [m/s].
+    pub speed_mps: f64,
+    /// Obstacle centre and radius at contact [m].
+    pub obstacle_x: f64,
+    /// Y [m].
+    pub obstacle_y: f64,
+    /// Radius [m].
+    pub obstacle_radius: f64,
+}
+
 /// Supervisor interventions by reason.
 #[derive(Debug, Serialize)]
 pub struct SupervisorReasons {
@@ -363,6 +409,8 @@ pub struct PlannerReport {
     pub kept: u64,
     /// Answers "no path".
     pub no_path: u64,
+    /// Requests by reason (Algorithm 3 on the controller side).
+    pub requests_by_reason: RequestReasons,
     /// Solve times of new paths [ms].
     pub solve_ms: SolvePercentiles,
     /// Of those: the hybrid A* search and warm start [ms].
@@ -616,6 +664,22 @@ pub fn build_report(
             .unwrap_or(f64::INFINITY),
         collisions: last.map(|t| t.collisions).unwrap_or(0),
         collisions_at_fault: last.map(|t| t.collisions_at_fault).unwrap_or(0),
+        first_collision: last
+            .map(|t| t.first_collision)
+            .filter(|c| c.valid)
+            .map(|c| CollisionReport {
+                t_s: c.t_ns as f64 * 1e-9,
+                obstacle_index: c.obstacle,
+                moving: c.moving,
+                at_fault: c.at_fault,
+                x: c.x,
+                y: c.y,
+                heading: c.heading,
+                speed_mps: c.speed,
+                obstacle_x: c.obstacle_x,
+                obstacle_y: c.obstacle_y,
+                obstacle_radius: c.obstacle_radius,
+            }),
         stale_commands: last.map(|t| t.stale_commands).unwrap_or(0),
         controller: ControllerReport {
             rate_hz: p.controller.rate_hz,
@@ -660,6 +724,12 @@ pub fn build_report(
             requests: rec.requests,
             kept: rec.answers[1],
             no_path: rec.answers[2],
+            requests_by_reason: RequestReasons {
+                initial: rec.requests_by_reason[0],
+                map_changed: rec.requests_by_reason[1],
+                off_path: rec.requests_by_reason[2],
+                stuck: rec.requests_by_reason[3],
+            },
             solve_ms: SolvePercentiles {
                 p50: ms(0.5),
                 max: ms(1.0),

@@ -742,7 +742,7 @@ impl Feasibility {
         };
         match self
             .with_margin
-            .warm_start(&start, &goal, &obs, 1.0, None, deadline())
+            .warm_start(&start, 0.0, &goal, &obs, 1.0, None, deadline())
         {
             Ok((_, timed)) => {
                 let len = r3(length(&timed));
@@ -765,7 +765,7 @@ impl Feasibility {
                 );
                 let second = match self
                     .no_margin
-                    .warm_start(&start, &goal, &obs, 1.0, None, deadline())
+                    .warm_start(&start, 0.0, &goal, &obs, 1.0, None, deadline())
                 {
                     Ok((_, timed)) => format!(
                         "a path of {:.1} m exists with no margin: the gaps are narrower than the margin",

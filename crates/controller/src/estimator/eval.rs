@@ -136,11 +136,18 @@ fn seen(t: &Truth, inp: &EvalInput, ox: f64, oy: f64, r: f64) -> bool {
     let tr = &t.truck;
     let rx = tr.x + inp.radar_mount_x_m * tr.psi.cos();
     let ry = tr.y + inp.radar_mount_x_m * tr.psi.sin();
-    let dx = ox - rx;
-    let dy = oy - ry;
-    let range = dx.hypot(dy) - r;
-    let bearing = wrap_angle(dy.atan2(dx) - tr.psi);
-    range > 0.0 && range <= inp.radar_range_m && bearing.abs() <= 0.5 * inp.radar_fov_rad
+    let (dx, dy) = (ox - rx, oy - ry);
+    // The plant's own visibility rule (any part of the circle in the beam); the radar does not
+    // report an obstacle it is inside.
+    dx.hypot(dy) > r
+        && ipc_types::geometry::circle_in_view(
+            dx,
+            dy,
+            r,
+            tr.psi,
+            inp.radar_range_m,
+            0.5 * inp.radar_fov_rad,
+        )
 }
 
 /// Scores a run.

@@ -75,11 +75,14 @@ impl RadarModel {
         let (s, c) = ego.psi.sin_cos();
         let rx = ego.x + self.mount_x_m * c;
         let ry = ego.y + self.mount_x_m * s;
-        let dx = px - rx;
-        let dy = py - ry;
-        let d = (dx * dx + dy * dy).sqrt() - radius;
-        let bearing = ipc_types::geometry::wrap_angle(dy.atan2(dx) - ego.psi);
-        d <= self.range_m && bearing.abs() <= 0.5 * self.fov_rad
+        ipc_types::geometry::circle_in_view(
+            px - rx,
+            py - ry,
+            radius,
+            ego.psi,
+            self.range_m,
+            0.5 * self.fov_rad,
+        )
     }
 }
 
