@@ -84,6 +84,9 @@ pub struct MpcParams {
     pub pass_ahead_gap_s: f64,
     /// Methods 1 and 3: the plane starts this far ahead of the front bumper [m].
     pub p1_ahead_m: f64,
+    /// A cusp (change of direction) counts as reached when the truck stands this close to it;
+    /// the MPC then follows the next direction segment [m].
+    pub cusp_tolerance_m: f64,
     /// Reference selection (4.3.5): smallest look-ahead along the path [m].
     pub lookahead_min_m: f64,
     /// Reference selection (4.3.5): look-ahead growth with speed [s].
@@ -175,6 +178,7 @@ impl MpcParams {
             ("max_lateral_accel_mps2", self.max_lateral_accel_mps2),
             ("brake_rate_mps3", self.brake_rate_mps3),
             ("stop_brake_mps2", self.stop_brake_mps2),
+            ("cusp_tolerance_m", self.cusp_tolerance_m),
         ] {
             iss.positive(&f(n), v);
         }

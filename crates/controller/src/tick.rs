@@ -341,10 +341,17 @@ impl ControllerCore {
                     if !self.mpc_engaged {
                         // Taking over from the hold: the cruise set point starts at the
                         // current speed (not at the hold's 0, which the vRef rate limit would
-                        // turn into seconds of braking from speed) and the steering where
-                        // the wheels are.
+                        // turn into seconds of braking from speed), on the side of zero the
+                        // path drives off to (reverse gear when it starts by reversing), and
+                        // the steering where the wheels are.
+                        let i = self.path.nearest.min(self.path.len().saturating_sub(1));
+                        let vref = if self.path.direction(i) < 0.0 {
+                            p.speed.min(0.0)
+                        } else {
+                            p.speed.max(0.0)
+                        };
                         let seed = Actuation {
-                            vref_mps: p.speed.max(0.0),
+                            vref_mps: vref,
                             curvature_demand_1pm: self.est.ego.curvature,
                             ..Default::default()
                         };
@@ -361,6 +368,16 @@ impl ControllerCore {
                         time_s: t_ns as f64 * 1e-9,
                     };
                     mpc.step(&inp, mout);
+                    // The MPC moved on past a cusp: so does the followed path's nearest point
+                    // (its lateral error, the off-path re-plan and the supervisor use it).
+                    let seg = mpc.segment();
+                    if self.path.nearest < seg.lo && seg.lo < self.path.len() {
+                        self.path.nearest = seg.lo;
+                        let d = f64::from(seg.dir);
+                        if self.path.direction(seg.lo) != d && seg.lo + 1 < self.path.len() {
+                            self.path.nearest = seg.lo + 1;
+                        }
+                    }
                     self.mpc_methods = mout.methods[..mout.method_count]
                         .iter()
                         .filter_map(|m| m.method)

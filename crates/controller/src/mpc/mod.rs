@@ -17,8 +17,21 @@
 //!   effort (vRef about the path speed, curvature demand about the path curvature, brake demand)
 //!   and input rate (difference to the previous block, the first block to the last command).
 //! - **Reference** (4.3.5, [`reference`]): the nearest point on the path plus a look-ahead of
-//!   `lookahead_min_m + lookahead_gain_s·v`, then the path's own timing, one sample per step.
-//! - **Limits** (4.8): input ranges (vRef ∈ [0, v_max], |c_d| ≤ c_max, b_d ∈ [0, b_max]) as hard
+//!   `lookahead_min_m + lookahead_gain_s·v`, then the path's own timing, one sample per step,
+//!   all within the current direction segment (below).
+//! - **Reverse and cusps**: the path is split into direction segments at its cusps. The
+//!   reference follows one segment and ends standing at its cusp; once the truck stands
+//!   (|v| < [`CUSP_STOPPED_MPS`]) within `cusp_tolerance_m` of the cusp, the next segment is
+//!   followed. In a reverse segment the same model (2.3) runs with v < 0: the kinematics
+//!   `Ẋ = v cos ψ`, `ψ̇ = v c` give the reversed motion and the steering's sign, vRef ranges
+//!   over `[vehicle.min_speed_mps, 0]`, the speed over the same range (soft) and the powertrain
+//!   range is mirrored (reverse gear, as the plant's cruise controller). The footprint's rear is
+//!   then the leading edge: Methods 1 and 3 place P1 behind the rear bumper and test "passed"
+//!   with the rear circle. Static hyperplanes and the supervisor's check of [`MpcOutput::predicted`]
+//!   need nothing else: they use the covering circle nearest the obstacle and the predicted
+//!   poses, whichever way the truck drives.
+//! - **Limits** (4.8): input ranges (vRef ∈ [0, v_max] forward, [v_min, 0] in reverse,
+//!   |c_d| ≤ c_max, b_d ∈ [0, b_max]) as hard
 //!   bounds; command rates as hard bounds on the first block (against the last command, per
 //!   control period) and between blocks (per mean block duration); speed range, powertrain
 //!   saturation of the PI cruise controller (2.8), the steering-rate limit on (2.10) and a
@@ -85,7 +98,7 @@ use crate::mpc::obstacles::{
     predict, static_hyperplane, tangent_plane, without_push_along, yield_plane,
 };
 use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
-use crate::mpc::reference::{PathCache, RefPoint};
+use crate::mpc::reference::{PathCache, RefPoint, Segment};
 use config::controller::MovingObstacleMethod;
 use config::mpc::{MpcParams, MAX_MPC_HORIZON};
 use ipc_types::geometry::wrap_angle;
@@ -107,6 +120,9 @@ pub const MAX_CIRCLES: usize = 4;
 pub const STATE_ROWS_PER_STEP: usize = 8;
 /// Tracks slower than this are treated as standing (Method 4) [m/s].
 pub const STANDING_SPEED_MPS: f64 = 0.3;
+/// The truck counts as stopped at a cusp below this speed, and the MPC moves on to the next
+/// direction segment [m/s] (the supervisor's standing speed).
+pub const CUSP_STOPPED_MPS: f64 = 0.1;
 /// Obstacle slack (m) above which a candidate method counts as infeasible in the selection.
 const METHOD_SLACK_TOL: f64 = 0.05;
 
@@ -361,6 +377,7 @@ pub struct LowLevelMpc {
     circle_off: [f64; MAX_CIRCLES],
     circle_r: f64,
     front_m: f64,
+    rear_m: f64,
     qp: DenseQp,
     solver: ActiveSetSolver,
     a_mats: Vec<MatA>,
@@ -398,6 +415,13 @@ pub struct LowLevelMpc {
     n_moving: usize,
     row_overflow: u32,
     near_s: f64,
+    /// Index of the direction segment being followed (see [`reference`]).
+    seg_index: usize,
+    /// That segment: the reference runs only along it, and its direction sets the sign of the
+    /// speed and of vRef.
+    seg: Segment,
+    /// The point ending that segment (a cusp, or the goal for the last one).
+    cusp: (f64, f64),
 }
 
 /// Kinds of QP rows, in the order `build_qp` pushes them (see [`row_key`]).
@@ -496,6 +520,7 @@ impl LowLevelMpc {
             circle_off,
             circle_r,
             front_m: fp.front_m,
+            rear_m: fp.rear_m,
             qp: DenseQp::new(cap_n, cap_m),
             solver: ActiveSetSolver::new(cap_n, cap_m),
             a_mats: vec![MatA::zeros(); n],
@@ -529,6 +554,14 @@ impl LowLevelMpc {
             n_moving: 0,
             row_overflow: 0,
             near_s: 0.0,
+            seg_index: 0,
+            seg: Segment {
+                lo: 0,
+                hi: 0,
+                dir: 1,
+                last: true,
+            },
+            cusp: (0.0, 0.0),
             p,
         })
     }
@@ -566,6 +599,12 @@ impl LowLevelMpc {
         (self.circle_r, &self.circle_off[..self.n_circles])
     }
 
+    /// The direction segment of the path being followed (forward or reverse, up to a cusp or
+    /// the goal).
+    pub fn segment(&self) -> Segment {
+        self.seg
+    }
+
     /// The internal estimate of the unmeasured states `(e_i, a_b = F_brake / m)`.
     pub fn internal_states(&self) -> (f64, f64) {
         (self.e_i, self.a_b)
@@ -584,11 +623,12 @@ impl LowLevelMpc {
     /// emitting a command; [`Self::qp`] then holds the QP. False when the input is unusable.
     pub fn build_only(&mut self, input: &MpcInput<'_>) -> bool {
         let e = &input.estimate;
-        self.path.update(input.path);
+        let changed = self.path.update(input.path);
         let pose_ok = finite(e.pose.x) && finite(e.pose.y) && finite(e.pose.speed);
         if !self.path.valid || !pose_ok {
             return false;
         }
+        self.follow_segment(input.path, changed, e);
         let x0 = State::from([
             e.pose.x,
             e.pose.y,
@@ -637,11 +677,12 @@ impl LowLevelMpc {
         if !pose_ok {
             return self.controlled_stop(out, StopReason::BadInput, None, e);
         }
-        self.path.update(input.path);
+        let changed = self.path.update(input.path);
         if input.path.status == PathStatus::NoPath && input.path.count < 2 || !self.path.valid {
             self.prev_valid = false;
             return self.controlled_stop(out, StopReason::NoPath, None, e);
         }
+        self.follow_segment(input.path, changed, e);
         if !(finite(self.e_i) && finite(self.a_b)) {
             self.e_i = 0.0;
             self.a_b = 0.0;
@@ -737,6 +778,50 @@ impl LowLevelMpc {
         self.controlled_stop(out, StopReason::SolverFailure, None, e)
     }
 
+    /// The direction segment to follow: the first one of a new path; the next one once the
+    /// truck stands within `cusp_tolerance_m` of the cusp that ends the current one.
+    fn follow_segment(&mut self, path: &PathMsg, changed: bool, e: &EgoEstimate) {
+        if changed {
+            self.seg_index = 0;
+        }
+        self.seg = self.path.segment(self.seg_index);
+        let end = |seg: Segment| {
+            let c = &path.points()[seg.hi];
+            (c.x, c.y)
+        };
+        self.cusp = end(self.seg);
+        if !self.seg.last && e.pose.speed.abs() < CUSP_STOPPED_MPS {
+            let d = (self.cusp.0 - e.pose.x).hypot(self.cusp.1 - e.pose.y);
+            if d <= self.p.cusp_tolerance_m {
+                self.seg_index += 1;
+                self.seg = self.path.segment(self.seg_index);
+                self.cusp = end(self.seg);
+                // The previous plan drove the other way: linearise about the new reference.
+                self.prev_valid = false;
+            }
+        }
+    }
+
+    /// `v` inside the sign of the segment's direction (≥ 0 forward, ≤ 0 in reverse).
+    #[inline]
+    fn along_segment(&self, v: f64) -> f64 {
+        if self.seg.dir < 0 {
+            v.min(0.0)
+        } else {
+            v.max(0.0)
+        }
+    }
+
+    /// The vRef range of the segment: `[0, v_max]` forward, `[v_min, 0]` in reverse (2.8 in
+    /// reverse gear; `vehicle.min_speed_mps`).
+    fn vref_range(&self) -> (f64, f64) {
+        if self.seg.dir < 0 {
+            (self.model.v_min.min(0.0), 0.0)
+        } else {
+            (0.0, self.model.v_max.max(0.0))
+        }
+    }
+
     fn sol_input(&self, block: usize) -> Input {
         let ns = self.ns();
         let b = ns + 3 * block;
@@ -821,8 +906,8 @@ impl LowLevelMpc {
             }
         }
         let stop = mode == ActuationMode::ControlledStop;
-        let vmax = m.v_max.max(0.0);
-        let mut vref = u[iu::VREF].clamp(0.0, vmax);
+        let (vmin, vmax) = self.vref_range();
+        let mut vref = u[iu::VREF].clamp(vmin, vmax);
         let mut bd = u[iu::BD].clamp(0.0, m.max_brake);
         if !stop {
             let dv = self.p.vref_rate_mps2 * dt;
@@ -894,14 +979,16 @@ impl LowLevelMpc {
     }
 
     /// Fills `refs[0..=N]` (4.3.5); returns the signed lateral error.
+    /// Only the current direction segment is used: the reference ends at its cusp, standing.
     fn build_reference(&mut self, path: &PathMsg, x0: &State) -> f64 {
-        let near = self.path.nearest(path, x0[ix::X], x0[ix::Y]);
+        let seg = self.seg;
+        let near = self.path.nearest(path, seg, x0[ix::X], x0[ix::Y]);
         self.near_s = near.s;
         let la = self.p.lookahead_min_m + self.p.lookahead_gain_s * x0[ix::V].abs();
-        let t0 = self.path.time_at_s(path, near.s + la);
+        let t0 = self.path.time_at_s(path, seg, near.s + la);
         let mut prev_psi = x0[ix::PSI];
         for k in 0..=self.n {
-            let mut r = self.path.sample_at_time(path, t0 + k as f64 * self.h);
+            let mut r = self.path.sample_at_time(path, seg, t0 + k as f64 * self.h);
             r.heading = prev_psi + wrap_angle(r.heading - prev_psi);
             prev_psi = r.heading;
             self.refs[k] = r;
@@ -916,7 +1003,12 @@ impl LowLevelMpc {
         // keeps the model at the standstill kink of the resistances (4.7), where it predicts
         // that only a large vRef moves the truck, and the plan stays standing tick after tick.
         // The reference inputs are the guess then.
-        let want_motion = (1..=self.n).any(|k| self.refs[k].speed > 2.0 * STANDING_SPEED_MPS);
+        // Short of a cusp by more than its tolerance the path wants motion too, however slow
+        // its profile is there (else the truck could wait just before the cusp).
+        let short_of_cusp = !self.seg.last
+            && (self.cusp.0 - x0[ix::X]).hypot(self.cusp.1 - x0[ix::Y]) > self.p.cusp_tolerance_m;
+        let want_motion = short_of_cusp
+            || (1..=self.n).any(|k| self.refs[k].speed.abs() > 2.0 * STANDING_SPEED_MPS);
         let standing = x0[ix::V].abs() < STANDING_SPEED_MPS;
         let shift = if self.prev_valid && !(standing && want_motion) {
             (time_s - self.prev_time) / self.h
@@ -931,7 +1023,7 @@ impl LowLevelMpc {
                 self.prev_u[self.n - 1]
             } else {
                 let r = &self.refs[k + 1];
-                Input::from([r.speed.max(0.0), r.curvature, 0.0])
+                Input::from([self.along_segment(r.speed), r.curvature, 0.0])
             };
         }
         self.xbar[0] = *x0;
@@ -1165,17 +1257,22 @@ impl LowLevelMpc {
     }
 
     /// Methods 1 and 3: P1 at the entry / exit of the conflict zone along the path (the path
-    /// points that the obstacle's predicted positions come within its forbidden radius of);
-    /// never closer than `p1_ahead_m` ahead of the front bumper.
+    /// points of the current direction segment that the obstacle's predicted positions come
+    /// within its forbidden radius of); never closer than `p1_ahead_m` ahead of the leading
+    /// bumper (the front one, the rear one in reverse).
     fn compute_p1(&mut self, si: usize, x0: &State, path: &PathMsg) {
         let (s, c) = x0[ix::PSI].sin_cos();
-        let ahead = self.front_m + self.p.p1_ahead_m;
+        let ahead = if self.seg.dir < 0 {
+            -(self.rear_m + self.p.p1_ahead_m)
+        } else {
+            self.front_m + self.p.p1_ahead_m
+        };
         let near = (x0[ix::X] + ahead * c, x0[ix::Y] + ahead * s);
         let slot = &self.slots[si];
         let r = slot.radius + self.p.conflict_buffer_m;
         let reach = self.near_s + 2.0 * self.p.obstacle_range_m;
         let pts = path.points();
-        let count = self.path.count().min(pts.len());
+        let count = self.path.count().min(pts.len()).min(self.seg.hi + 1);
         // Bounding box of the predicted positions, inflated: path points outside cannot be in
         // the conflict zone.
         let (mut bx0, mut bx1, mut by0, mut by1) = (
@@ -1529,7 +1626,12 @@ impl LowLevelMpc {
             let r = self.refs[mid];
             let base = ns + 3 * j;
             let efforts = [
-                (iu::VREF, self.p.w_vref, r.speed.max(0.0), self.p.w_dvref),
+                (
+                    iu::VREF,
+                    self.p.w_vref,
+                    self.along_segment(r.speed),
+                    self.p.w_dvref,
+                ),
                 (iu::CD, w_cd, r.curvature, w_dcd),
                 (iu::BD, self.p.w_brake, 0.0, self.p.w_dbrake),
             ];
@@ -1566,8 +1668,9 @@ impl LowLevelMpc {
         }
         // Input ranges (4.8) and rates.
         let m = self.model;
+        let (vref_lo, vref_hi) = self.vref_range();
         let lims = [
-            (iu::VREF, 0.0, m.v_max.max(0.0), self.p.vref_rate_mps2),
+            (iu::VREF, vref_lo, vref_hi, self.p.vref_rate_mps2),
             (
                 iu::CD,
                 -m.max_curvature,
@@ -1603,15 +1706,27 @@ impl LowLevelMpc {
                 }
             }
         }
-        // Soft state limits per step.
+        // Soft state limits per step. The speed stays on the segment's side of zero, and the
+        // powertrain's range is mirrored in reverse gear (2.8 with vRef < 0).
         let kappa = 1.0 / (m.t_steer * m.max_curvature_rate);
+        let reverse = self.seg.dir < 0;
+        let (v_lo, v_hi) = if reverse {
+            (m.v_min.min(0.0), 0.0)
+        } else {
+            (0.0, m.v_max)
+        };
+        let (pt_hi, pt_lo) = if reverse {
+            (m.max_engine_brake, m.max_drive)
+        } else {
+            (m.max_drive, m.max_engine_brake)
+        };
         for k in 1..=n {
             let hi = ns + 3 * (self.block_of[k - 1] + 1);
             let cu = ns + 3 * self.block_of[k - 1];
             let ck = self.cvec[k];
-            // v ≤ v_max, −v ≤ 0
-            self.push_state_row(k, 0, hi, &[(ix::V, 1.0)], &[], m.v_max - ck[ix::V]);
-            self.push_state_row(k, 1, hi, &[(ix::V, -1.0)], &[], ck[ix::V]);
+            // v ≤ v_hi, −v ≤ −v_lo
+            self.push_state_row(k, 0, hi, &[(ix::V, 1.0)], &[], v_hi - ck[ix::V]);
+            self.push_state_row(k, 1, hi, &[(ix::V, -1.0)], &[], ck[ix::V] - v_lo);
             // Powertrain (2.8) inside its saturation.
             let pt0 = -m.k_p * ck[ix::V] + m.k_i * ck[ix::EI];
             self.push_state_row(
@@ -1620,7 +1735,7 @@ impl LowLevelMpc {
                 hi,
                 &[(ix::V, -m.k_p), (ix::EI, m.k_i)],
                 &[(cu + iu::VREF, m.k_p)],
-                m.max_drive - pt0,
+                pt_hi - pt0,
             );
             self.push_state_row(
                 k,
@@ -1628,7 +1743,7 @@ impl LowLevelMpc {
                 hi,
                 &[(ix::V, m.k_p), (ix::EI, -m.k_i)],
                 &[(cu + iu::VREF, -m.k_p)],
-                m.max_engine_brake + pt0,
+                pt_lo + pt0,
             );
             // Steering rate (2.10): |c_d − c| ≤ T_steer ċ_max. Only at the first step of each
             // block: c_d is constant over the block and the model's steering is linear,
@@ -1691,12 +1806,17 @@ impl LowLevelMpc {
             let si = self.moving_sel[j];
             let slack = 1 + n_static + j;
             let slot = self.slots[si];
-            // Methods 1 and 3 guide the truck up to P1; once the front circle has passed P1 the
-            // plane has done its work and the steps fall back to (4.9)–(4.14).
+            // Methods 1 and 3 guide the truck up to P1; once the leading circle (the front one,
+            // the rear one in reverse) has passed P1 the plane has done its work and the steps
+            // fall back to (4.9)–(4.14).
             let (sn, cs) = self.xbar_sc[0];
-            let front = self.circle_off[self.n_circles - 1];
+            let (dir, lead) = if self.seg.dir < 0 {
+                (-1.0, -self.circle_off[0])
+            } else {
+                (1.0, self.circle_off[self.n_circles - 1])
+            };
             let passed =
-                |p1: (f64, f64)| (p1.0 - x0[ix::X]) * cs + (p1.1 - x0[ix::Y]) * sn <= front;
+                |p1: (f64, f64)| dir * ((p1.0 - x0[ix::X]) * cs + (p1.1 - x0[ix::Y]) * sn) <= lead;
             let behind_passed = passed(slot.p1_behind);
             let ahead_passed = passed(slot.p1_ahead);
             for k in 1..=n {

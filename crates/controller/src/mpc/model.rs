@@ -157,15 +157,20 @@ impl TruckModel {
         ])
     }
 
-    /// `ẋ` of the truck with its saturations: powertrain force, steering rate and input ranges.
+    /// `ẋ` of the truck with its saturations: powertrain force (its range mirrored in reverse
+    /// gear), steering rate and input ranges.
     pub fn f_plant(&self, x: &State, u: &Input) -> State {
         let mut uu = *u;
         uu[iu::CD] = uu[iu::CD].clamp(-self.max_curvature, self.max_curvature);
         uu[iu::BD] = uu[iu::BD].clamp(0.0, self.max_brake);
         let mut d = self.f(x, &uu);
-        let pt = self
-            .powertrain(x, &uu)
-            .clamp(-self.max_engine_brake, self.max_drive);
+        // Mirrored in reverse gear (vRef < 0), as the plant's cruise controller is.
+        let (lo, hi) = if uu[iu::VREF] < 0.0 {
+            (-self.max_drive, self.max_engine_brake)
+        } else {
+            (-self.max_engine_brake, self.max_drive)
+        };
+        let pt = self.powertrain(x, &uu).clamp(lo, hi);
         d[ix::V] = pt - self.resistance(x[ix::V], x[ix::AB]);
         d[ix::C] = d[ix::C].clamp(-self.max_curvature_rate, self.max_curvature_rate);
         d

@@ -1,6 +1,14 @@
 //! Reference selection for the low-level MPC (4.3.5): the nearest point on the planned path plus a
 //! speed-dependent look-ahead gives the start of the reference; from there the reference follows
 //! the path's own timing (`PathPoint::t`), one sample per prediction step.
+//!
+//! A path that changes direction (the planner's reverse motions) is split into direction
+//! segments at its cusps: the points where the speed is zero between a forward and a reverse
+//! stretch (or, without such a point, the slower of the two points the sign changes between).
+//! Consecutive segments share their cusp point. The nearest-point search, the look-ahead and the
+//! timed samples are confined to one segment `[lo, hi]`, so the reference stops at the cusp
+//! (speed 0 there, never past it) and the truck only turns back once the MPC moves on to the
+//! next segment. Speeds are signed: negative in reverse.
 
 use ipc_types::geometry::wrap_angle;
 use ipc_types::{PathMsg, MAX_PATH_POINTS};
@@ -8,11 +16,23 @@ use ipc_types::{PathMsg, MAX_PATH_POINTS};
 /// Speed used to time a path whose own times are not increasing [m/s].
 pub const MIN_TIMING_SPEED: f64 = 0.5;
 
+/// The point's signed speed (negative in reverse), 0 when not finite.
 fn speed_of(p: &ipc_types::PathPoint) -> f64 {
     if p.speed.is_finite() {
-        p.speed.max(0.0)
+        p.speed
     } else {
         0.0
+    }
+}
+
+/// Sign of a path point's speed: +1 forward, −1 reverse, 0 standing (or not finite).
+fn sign_of(p: &ipc_types::PathPoint) -> i8 {
+    if p.speed > 0.0 {
+        1
+    } else if p.speed < 0.0 {
+        -1
+    } else {
+        0
     }
 }
 
@@ -50,6 +70,12 @@ pub struct PathCache {
     request_id: u64,
     seq: u64,
     first: (f64, f64),
+    /// First point of each direction segment (`seg_start[0] = 0`; a cusp is the start of the
+    /// segment after it and the end of the one before).
+    seg_start: [usize; MAX_PATH_POINTS],
+    /// Direction of each segment: +1 forward, −1 reverse.
+    seg_dir: [i8; MAX_PATH_POINTS],
+    n_segments: usize,
     /// True when the cached path has at least two points and increasing times.
     pub valid: bool,
 }
@@ -63,9 +89,25 @@ impl Default for PathCache {
             request_id: u64::MAX,
             seq: u64::MAX,
             first: (f64::NAN, f64::NAN),
+            seg_start: [0; MAX_PATH_POINTS],
+            seg_dir: [1; MAX_PATH_POINTS],
+            n_segments: 0,
             valid: false,
         }
     }
+}
+
+/// One direction segment of the cached path: points `lo..=hi`, direction `dir`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Segment {
+    /// First point.
+    pub lo: usize,
+    /// Last point (a cusp, or the path's end).
+    pub hi: usize,
+    /// +1 forward, −1 reverse.
+    pub dir: i8,
+    /// True for the path's last segment (it ends at the goal, not at a cusp).
+    pub last: bool,
 }
 
 /// Result of the nearest-point search.
@@ -82,8 +124,8 @@ pub struct Nearest {
 }
 
 impl PathCache {
-    /// Refreshes the cache when `path` differs from the cached one.
-    pub fn update(&mut self, path: &PathMsg) {
+    /// Refreshes the cache when `path` differs from the cached one; true when it did.
+    pub fn update(&mut self, path: &PathMsg) -> bool {
         let pts = path.points();
         let first = pts
             .first()
@@ -94,7 +136,7 @@ impl PathCache {
             && pts.len() == self.count
             && first == self.first
         {
-            return;
+            return false;
         }
         self.request_id = path.request_id;
         self.seq = path.header.seq;
@@ -125,9 +167,69 @@ impl PathCache {
             // speed (the start, the goal) does not stop the reference.
             self.t[0] = 0.0;
             for i in 1..pts.len() {
-                let v = 0.5 * (speed_of(&pts[i]) + speed_of(&pts[i - 1]));
+                let v = 0.5 * (speed_of(&pts[i]).abs() + speed_of(&pts[i - 1]).abs());
                 self.t[i] = self.t[i - 1] + (self.s[i] - self.s[i - 1]) / v.max(MIN_TIMING_SPEED);
             }
+        }
+        self.split_segments(pts);
+        true
+    }
+
+    /// Direction segments of `pts` (see the module doc).
+    fn split_segments(&mut self, pts: &[ipc_types::PathPoint]) {
+        let n = pts.len();
+        self.n_segments = 1;
+        self.seg_start[0] = 0;
+        // Direction of the first moving point (a path standing throughout is forward).
+        let mut dir = pts.iter().map(sign_of).find(|&d| d != 0).unwrap_or(1);
+        self.seg_dir[0] = dir;
+        // The first standing point after the last one moving in `dir`.
+        let mut first_zero: Option<usize> = None;
+        for (i, p) in pts.iter().enumerate() {
+            let d = sign_of(p);
+            if d == dir {
+                first_zero = None;
+            } else if d == 0 {
+                if first_zero.is_none() && i > 0 {
+                    first_zero = Some(i);
+                }
+            } else {
+                // The direction changes: the cusp is the standing point between, or the slower
+                // of the two points the sign changes between.
+                let cusp = match first_zero {
+                    Some(z) => z,
+                    None if i > 0 && pts[i - 1].speed.abs() <= p.speed.abs() => i - 1,
+                    None => i,
+                };
+                let cusp = cusp.max(self.seg_start[self.n_segments - 1] + 1).min(n - 1);
+                self.seg_start[self.n_segments] = cusp;
+                self.seg_dir[self.n_segments] = d;
+                self.n_segments += 1;
+                dir = d;
+                first_zero = None;
+            }
+        }
+    }
+
+    /// Number of direction segments (1 for a path without cusps).
+    pub fn segment_count(&self) -> usize {
+        self.n_segments
+    }
+
+    /// Direction segment `k` (clamped to the last one).
+    pub fn segment(&self, k: usize) -> Segment {
+        let k = k.min(self.n_segments.saturating_sub(1));
+        let last = k + 1 >= self.n_segments;
+        let hi = if last {
+            self.count.saturating_sub(1)
+        } else {
+            self.seg_start[k + 1]
+        };
+        Segment {
+            lo: self.seg_start[k],
+            hi,
+            dir: self.seg_dir[k],
+            last,
         }
     }
 
@@ -145,12 +247,28 @@ impl PathCache {
         self.s[i.min(self.count.saturating_sub(1))]
     }
 
-    /// Nearest point of the path to `(x, y)` (projection on the nearest segment).
-    pub fn nearest(&self, path: &PathMsg, x: f64, y: f64) -> Nearest {
+    /// The whole path as one span (for callers that do not follow direction segments).
+    pub fn whole(&self) -> Segment {
+        Segment {
+            lo: 0,
+            hi: self.count.saturating_sub(1),
+            dir: self.seg_dir[0],
+            last: true,
+        }
+    }
+
+    /// Nearest point of the span `seg` of the path to `(x, y)` (projection on the nearest line
+    /// piece between two of its points).
+    pub fn nearest(&self, path: &PathMsg, seg: Segment, x: f64, y: f64) -> Nearest {
         let pts = &path.points()[..self.count.min(path.points().len())];
-        let mut best = Nearest::default();
+        let hi = seg.hi.min(pts.len().saturating_sub(1));
+        let mut best = Nearest {
+            segment: seg.lo,
+            s: if seg.lo < hi { self.s[seg.lo] } else { 0.0 },
+            ..Nearest::default()
+        };
         let mut best_d2 = f64::INFINITY;
-        for i in 0..pts.len().saturating_sub(1) {
+        for i in seg.lo..hi {
             let (a, b) = (&pts[i], &pts[i + 1]);
             let (dx, dy) = (b.x - a.x, b.y - a.y);
             let l2 = dx * dx + dy * dy;
@@ -180,18 +298,18 @@ impl PathCache {
         best
     }
 
-    /// Path time at arc length `s` (interpolated).
-    pub fn time_at_s(&self, path: &PathMsg, s: f64) -> f64 {
+    /// Path time at arc length `s` (interpolated), within the span `seg`.
+    pub fn time_at_s(&self, path: &PathMsg, seg: Segment, s: f64) -> f64 {
         let pts = path.points();
         let n = self.count.min(pts.len());
         if n == 0 {
             return 0.0;
         }
-        if s <= 0.0 {
-            return self.t[0];
+        let (mut lo, mut hi) = (seg.lo.min(n - 1), seg.hi.min(n - 1));
+        if s <= self.s[lo] {
+            return self.t[lo];
         }
-        // Binary search for the segment.
-        let (mut lo, mut hi) = (0usize, n - 1);
+        // Binary search for the line piece.
         if s >= self.s[hi] {
             return self.t[hi];
         }
@@ -212,15 +330,17 @@ impl PathCache {
         self.t[lo] + f * (self.t[hi] - self.t[lo])
     }
 
-    /// The path sample at path time `t` (interpolated; the end point, standing, beyond the end).
-    pub fn sample_at_time(&self, path: &PathMsg, t: f64) -> RefPoint {
+    /// The path sample at path time `t` within the span `seg` (interpolated; its end point,
+    /// standing, beyond its end: the goal, or the cusp where the truck changes direction).
+    pub fn sample_at_time(&self, path: &PathMsg, seg: Segment, t: f64) -> RefPoint {
         let pts = path.points();
         let n = self.count.min(pts.len());
         if n == 0 {
             return RefPoint::default();
         }
-        let last = &pts[n - 1];
-        if t >= self.t[n - 1] {
+        let (mut lo, mut hi) = (seg.lo.min(n - 1), seg.hi.min(n - 1));
+        let last = &pts[hi];
+        if t >= self.t[hi] {
             return RefPoint {
                 x: last.x,
                 y: last.y,
@@ -229,8 +349,8 @@ impl PathCache {
                 curvature: last.curvature,
             };
         }
-        if t <= self.t[0] {
-            let p = &pts[0];
+        if t <= self.t[lo] {
+            let p = &pts[lo];
             return RefPoint {
                 x: p.x,
                 y: p.y,
@@ -239,7 +359,6 @@ impl PathCache {
                 curvature: finite_or_zero(p.curvature),
             };
         }
-        let (mut lo, mut hi) = (0usize, n - 1);
         while hi - lo > 1 {
             let mid = (lo + hi) / 2;
             if self.t[mid] <= t {
@@ -313,15 +432,49 @@ mod tests {
         let mut c = PathCache::default();
         c.update(&p);
         assert!(c.valid);
-        let n = c.nearest(&p, 5.0, 1.5);
+        let w = c.whole();
+        let n = c.nearest(&p, w, 5.0, 1.5);
         assert!((n.s - 5.0).abs() < 1e-12 && (n.lateral - 1.5).abs() < 1e-12);
-        let n = c.nearest(&p, 5.0, -0.5);
+        let n = c.nearest(&p, w, 5.0, -0.5);
         assert!((n.lateral + 0.5).abs() < 1e-12);
-        assert!((c.time_at_s(&p, 5.0) - 2.5).abs() < 1e-12);
-        let r = c.sample_at_time(&p, 2.5);
+        assert!((c.time_at_s(&p, w, 5.0) - 2.5).abs() < 1e-12);
+        let r = c.sample_at_time(&p, w, 2.5);
         assert!((r.x - 5.0).abs() < 1e-12);
-        let end = c.sample_at_time(&p, 100.0);
+        let end = c.sample_at_time(&p, w, 100.0);
         assert_eq!((end.x, end.speed), (38.0, 0.0));
+    }
+
+    #[test]
+    fn a_path_with_cusps_splits_into_direction_segments_that_share_the_cusp() {
+        // Forward 0..=4 (standing start), cusp at 5 (speed −0.0, as the planner writes it),
+        // reverse 6..=9, a sign change without a standing point between 9 and 10, forward to
+        // the end, which stands.
+        let speeds = [
+            0.0, 1.0, 2.0, 2.0, 1.0, -0.0, -1.0, -2.0, -1.0, -0.2, 0.5, 1.0, 1.0, 0.0,
+        ];
+        let mut p = straight(speeds.len());
+        for (i, v) in speeds.iter().enumerate() {
+            p.points[i].speed = *v;
+        }
+        let mut c = PathCache::default();
+        assert!(c.update(&p));
+        assert!(!c.update(&p), "the same path again is not new");
+        assert_eq!(c.segment_count(), 3);
+        let seg = |lo, hi, dir, last| Segment { lo, hi, dir, last };
+        assert_eq!(c.segment(0), seg(0, 5, 1, false));
+        assert_eq!(c.segment(1), seg(5, 9, -1, false));
+        assert_eq!(c.segment(2), seg(9, 13, 1, true));
+        assert_eq!(c.segment(7), c.segment(2));
+        // The reference stops at the cusp, standing, and never runs past it.
+        let s0 = c.segment(0);
+        let end = c.sample_at_time(&p, s0, 1e3);
+        assert_eq!((end.x, end.speed), (p.points[5].x, 0.0));
+        assert!((c.time_at_s(&p, s0, 1e3) - p.points[5].t).abs() < 1e-12);
+        // Nearest points are searched in the segment only.
+        let n = c.nearest(&p, c.segment(1), 0.0, 0.0);
+        assert!((n.s - c.s_at(5)).abs() < 1e-12);
+        // Reverse samples keep their sign.
+        assert!(c.sample_at_time(&p, c.segment(1), p.points[7].t).speed < 0.0);
     }
 
     #[test]
@@ -334,7 +487,8 @@ mod tests {
         c.update(&p);
         assert!(c.valid);
         // 2 m segments at 2 m/s: one second each, as the path's own times were.
-        assert!((c.time_at_s(&p, 5.0) - 2.5).abs() < 1e-12);
-        assert!((c.sample_at_time(&p, 2.5).x - 5.0).abs() < 1e-12);
+        let w = c.whole();
+        assert!((c.time_at_s(&p, w, 5.0) - 2.5).abs() < 1e-12);
+        assert!((c.sample_at_time(&p, w, 2.5).x - 5.0).abs() < 1e-12);
     }
 }
