@@ -54,6 +54,65 @@ fn crossing_each_method() {
     }
 }
 
+/// A path reversing `len` metres along −X (heading 0: the rear leads) at up to 2 m/s.
+fn reverse_path(len: f64) -> ipc_types::PathMsg {
+    let mut path = path_from(len, 2.0, 0.6, 0.0, |s| (-s, 0.0, 0.0, 0.0));
+    for q in path.points[..path.count as usize].iter_mut() {
+        q.speed = -q.speed;
+    }
+    path
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "slow in debug; run with --release")]
+fn tracks_a_reverse_reference_and_stops_at_its_end() {
+    let p = mpc_params("\"auto\"", "");
+    let path = reverse_path(40.0);
+    let st = run(&p, &path, &[], &[], (0.0, 0.5, 0.05, 0.0), 40.0);
+    eprintln!("{st:?}");
+    assert!(!st.non_finite);
+    assert!(st.reached_end, "{st:?}");
+    assert_eq!(st.stops + st.fallbacks, 0);
+    let (x, y, v) = (st.final_state[0], st.final_state[1], st.final_state[2]);
+    assert!((x + 40.0).hypot(y) < 0.3 && v.abs() < 0.05, "{st:?}");
+}
+
+/// Reversing 40 m along −X (heading 0, so the rear leads) at 2 m/s while a crosser passes
+/// 20 m behind the start: the truck's rear meets it about when it crosses.
+fn reverse_crossing(method: &str, from_left: bool) -> RunStats {
+    let p = mpc_params(method, "");
+    let path = reverse_path(40.0);
+    let (y0, h) = if from_left {
+        (12.0, -FRAC_PI_2)
+    } else {
+        (-12.0, FRAC_PI_2)
+    };
+    let movers = [Mover {
+        track: cv_track(7, -20.0, y0, h, 1.0, 1.0),
+        start_s: 0.0,
+    }];
+    let st = run(&p, &path, &[], &movers, (0.0, 0.0, 0.0, 0.0), 60.0);
+    eprintln!("reverse, method {method} left {from_left}: {st:?}");
+    st
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "slow in debug; run with --release")]
+fn reversing_past_a_crosser_each_method_keeps_the_margin() {
+    // Issue 19: the methods work with the rear as the leading edge.
+    for m in ["1", "2", "3", "4", "\"auto\""] {
+        for left in [true, false] {
+            let st = reverse_crossing(m, left);
+            assert!(!st.non_finite);
+            assert!(st.reached_end, "method {m}: {st:?}");
+            assert!(st.final_state[2].abs() < 0.2, "method {m}: {st:?}");
+            assert!(st.min_clearance_m >= 1.0 - 0.05, "method {m}: {st:?}");
+            let engaged = st.methods_seen.iter().any(|&b| b);
+            assert!(engaged, "method {m}: no method engaged: {st:?}");
+        }
+    }
+}
+
 #[test]
 #[ignore = "diagnostic trace: MPC_TRACE=1 cargo test --release --test mpc_closed_loop trace -- --ignored"]
 fn trace_crossing() {
@@ -443,4 +502,11 @@ fn non_finite_inputs_never_give_non_finite_commands() {
             assert_ne!(out.stop_reason, StopReason::BadInput);
         }
     }
+}
+
+#[test]
+#[ignore = "diagnostic trace: MPC_TRACE=1 cargo test --release --test mpc_closed_loop trace_reverse -- --ignored"]
+fn trace_reverse_crossing() {
+    let m = std::env::var("MPC_METHOD").unwrap_or("4".into());
+    reverse_crossing(&m, true);
 }

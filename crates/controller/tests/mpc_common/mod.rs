@@ -262,7 +262,13 @@ pub fn run(
             st.non_finite = true;
             break;
         }
-        assert!(a.brake_demand_mps2 >= 0.0 && a.vref_mps >= 0.0);
+        // vRef ≥ 0 unless the path reverses somewhere (then down to the reverse limit).
+        let vref_min = if path.points().iter().any(|q| q.speed < 0.0) {
+            params.vehicle.min_speed_mps
+        } else {
+            0.0
+        };
+        assert!(a.brake_demand_mps2 >= 0.0 && a.vref_mps >= vref_min);
         assert!(a.curvature_demand_1pm.abs() <= params.vehicle.max_curvature_1pm + 1e-12);
         if let Some((pv, pc)) = prev_cmd {
             st.max_vref_step = st.max_vref_step.max((a.vref_mps - pv).abs());
