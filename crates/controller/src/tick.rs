@@ -341,17 +341,11 @@ impl ControllerCore {
                     if !self.mpc_engaged {
                         // Taking over from the hold: the cruise set point starts at the
                         // current speed (not at the hold's 0, which the vRef rate limit would
-                        // turn into seconds of braking from speed), on the side of zero the
-                        // path drives off to (reverse gear when it starts by reversing), and
-                        // the steering where the wheels are.
-                        let i = self.path.nearest.min(self.path.len().saturating_sub(1));
-                        let vref = if self.path.direction(i) < 0.0 {
-                            p.speed.min(0.0)
-                        } else {
-                            p.speed.max(0.0)
-                        };
+                        // turn into seconds of braking from speed; the MPC keeps it on its
+                        // direction segment's side of zero) and the steering where the wheels
+                        // are.
                         let seed = Actuation {
-                            vref_mps: vref,
+                            vref_mps: p.speed,
                             curvature_demand_1pm: self.est.ego.curvature,
                             ..Default::default()
                         };
@@ -369,14 +363,15 @@ impl ControllerCore {
                     };
                     mpc.step(&inp, mout);
                     // The MPC moved on past a cusp: so does the followed path's nearest point
-                    // (its lateral error, the off-path re-plan and the supervisor use it).
+                    // (its lateral error, the off-path re-plan and the supervisor use it). The
+                    // followed path counts a cusp point by the sign of its speed, which may be
+                    // a rounding error's: it steps on to the MPC's direction.
                     let seg = mpc.segment();
-                    if self.path.nearest < seg.lo && seg.lo < self.path.len() {
-                        self.path.nearest = seg.lo;
-                        let d = f64::from(seg.dir);
-                        if self.path.direction(seg.lo) != d && seg.lo + 1 < self.path.len() {
-                            self.path.nearest = seg.lo + 1;
-                        }
+                    let d = f64::from(seg.dir);
+                    let hi = seg.hi.min(self.path.len().saturating_sub(1));
+                    self.path.nearest = self.path.nearest.max(seg.lo.min(hi));
+                    while self.path.nearest < hi && self.path.direction(self.path.nearest) != d {
+                        self.path.nearest += 1;
                     }
                     self.mpc_methods = mout.methods[..mout.method_count]
                         .iter()

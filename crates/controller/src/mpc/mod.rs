@@ -800,6 +800,9 @@ impl LowLevelMpc {
                 self.prev_valid = false;
             }
         }
+        // The last vRef on the segment's side of zero (a take-over seeded with a speed
+        // estimate's noise, or a cusp just passed).
+        self.u_last[iu::VREF] = self.along_segment(self.u_last[iu::VREF]);
     }
 
     /// `v` inside the sign of the segment's direction (≥ 0 forward, ≤ 0 in reverse).

@@ -25,6 +25,16 @@ fn speed_of(p: &ipc_types::PathPoint) -> f64 {
     }
 }
 
+/// The point's speed on the side of zero of a segment in direction `dir` (a standing point's
+/// speed may carry the estimate's noise with the other sign).
+fn speed_along(p: &ipc_types::PathPoint, dir: i8) -> f64 {
+    if dir < 0 {
+        speed_of(p).min(0.0)
+    } else {
+        speed_of(p).max(0.0)
+    }
+}
+
 /// Sign of a path point's speed: +1 forward, −1 reverse, 0 standing (or not finite).
 fn sign_of(p: &ipc_types::PathPoint) -> i8 {
     if p.speed > 0.0 {
@@ -201,10 +211,20 @@ impl PathCache {
                     None if i > 0 && pts[i - 1].speed.abs() <= p.speed.abs() => i - 1,
                     None => i,
                 };
-                let cusp = cusp.max(self.seg_start[self.n_segments - 1] + 1).min(n - 1);
-                self.seg_start[self.n_segments] = cusp;
-                self.seg_dir[self.n_segments] = d;
-                self.n_segments += 1;
+                let last = self.n_segments - 1;
+                if cusp > self.seg_start[last] {
+                    self.seg_start[self.n_segments] = cusp.min(n - 1);
+                    self.seg_dir[self.n_segments] = d;
+                    self.n_segments += 1;
+                } else if last > 0 && self.seg_dir[last - 1] == d {
+                    // A one-point "segment" (a single point with the other sign): no change of
+                    // direction at all.
+                    self.n_segments -= 1;
+                } else {
+                    // The segment so far has no length (a standing start whose speed's sign is
+                    // the estimate's noise): it takes the new direction.
+                    self.seg_dir[last] = d;
+                }
                 dir = d;
                 first_zero = None;
             }
@@ -331,7 +351,8 @@ impl PathCache {
     }
 
     /// The path sample at path time `t` within the span `seg` (interpolated; its end point,
-    /// standing, beyond its end: the goal, or the cusp where the truck changes direction).
+    /// standing, beyond its end: the goal, or the cusp where the truck changes direction). The
+    /// speed keeps to the segment's side of zero.
     pub fn sample_at_time(&self, path: &PathMsg, seg: Segment, t: f64) -> RefPoint {
         let pts = path.points();
         let n = self.count.min(pts.len());
@@ -355,7 +376,7 @@ impl PathCache {
                 x: p.x,
                 y: p.y,
                 heading: p.heading,
-                speed: speed_of(p),
+                speed: speed_along(p, seg.dir),
                 curvature: finite_or_zero(p.curvature),
             };
         }
@@ -379,7 +400,8 @@ impl PathCache {
             x: a.x + f * (b.x - a.x),
             y: a.y + f * (b.y - a.y),
             heading: a.heading + f * wrap_angle(b.heading - a.heading),
-            speed: speed_of(a) + f * (speed_of(b) - speed_of(a)),
+            speed: speed_along(a, seg.dir)
+                + f * (speed_along(b, seg.dir) - speed_along(a, seg.dir)),
             curvature: ca + f * (cb - ca),
         }
     }
@@ -475,6 +497,23 @@ mod tests {
         assert!((n.s - c.s_at(5)).abs() < 1e-12);
         // Reverse samples keep their sign.
         assert!(c.sample_at_time(&p, c.segment(1), p.points[7].t).speed < 0.0);
+        // A standing start whose speed has the other sign (the estimate's noise), and a single
+        // point of the other sign inside a segment: no cusp.
+        for (i, v) in [0.003, -1.0, -2.0, -1e-7, -2.0, -0.0].iter().enumerate() {
+            p.points[i].speed = *v;
+        }
+        p.count = 6;
+        p.header.seq += 1;
+        assert!(c.update(&p));
+        assert_eq!(c.segment_count(), 1);
+        assert_eq!(c.segment(0), seg(0, 5, -1, true));
+        for (i, v) in [1.0, 2.0, -0.1, 2.0, 1.0, 0.0].iter().enumerate() {
+            p.points[i].speed = *v;
+        }
+        p.header.seq += 1;
+        assert!(c.update(&p));
+        assert_eq!(c.segment_count(), 1);
+        assert_eq!(c.segment(0), seg(0, 5, 1, true));
     }
 
     #[test]
