@@ -136,3 +136,26 @@ pub fn read_log<T: serde::de::DeserializeOwned>(path: &Path) -> Vec<T> {
     assert_eq!(i, bytes.len(), "{}: trailing bytes", path.display());
     out
 }
+
+/// A copy of the shipped scenario `name`, written into `dir`, driven by the controller `kind`
+/// (`"mpc"` or `"pure_pursuit"`): the scenario's own `[controller] kind` line is replaced, or
+/// the line added to its `[controller]` table, or the table appended. For tests whose subject is
+/// one controller rather than the default.
+pub fn scenario_with_controller(name: &str, kind: &str, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(scenario(name))
+        .unwrap_or_else(|e| panic!("{}: {e}", scenario(name).display()));
+    let line = format!("kind = \"{kind}\"");
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    if let Some(l) = lines.iter_mut().find(|l| l.starts_with("kind =")) {
+        *l = line;
+    } else if let Some(i) = lines.iter().position(|l| l.trim() == "[controller]") {
+        lines.insert(i + 1, line);
+    } else {
+        lines.push("[controller]".into());
+        lines.push(line);
+    }
+    std::fs::create_dir_all(dir).expect("scenario folder");
+    let file = dir.join(format!("{name}-{kind}.toml"));
+    std::fs::write(&file, lines.join("\n") + "\n").expect("write the scenario copy");
+    file
+}

@@ -1,6 +1,7 @@
 //! The whole controller tick (estimator + plan-request logic + path following + command
 //! limits) allocates nothing over 10 000 warm ticks, driven in-process by the real plant with
-//! radar targets, clutter and faults on. The planner's answers are produced in-process too.
+//! radar targets, clutter and faults on, under each controller (the default MPC, then pure
+//! pursuit, set explicitly). The planner's answers are produced in-process too.
 use controller::alloc_count::{allocations, CountingAlloc};
 use controller::baseline::straight_path;
 use controller::tick::{ControllerCore, TickOutput};
@@ -12,7 +13,17 @@ static A: CountingAlloc = CountingAlloc;
 
 #[test]
 fn controller_tick_allocates_nothing_after_warm_up() {
+    for kind in [
+        config::ControllerKind::Mpc,
+        config::ControllerKind::PurePursuit,
+    ] {
+        ticks_allocate_nothing(kind);
+    }
+}
+
+fn ticks_allocate_nothing(kind: config::ControllerKind) {
     let mut loaded = config::load_scenario(&tests::scenario("estimation")).unwrap();
+    loaded.params.controller.kind = kind;
     loaded.scenario.duration_s = 1e6;
     loaded.params.sensors.faults.radar_clutter_probability = 0.05;
     loaded.params.sensors.faults.gps_jump_at_s = 30.0;
@@ -50,6 +61,6 @@ fn controller_tick_allocates_nothing_after_warm_up() {
     assert!(requests >= 1);
     assert_eq!(
         counted, 0,
-        "the controller tick allocated {counted} times in 10 000 ticks"
+        "{kind:?}: the controller tick allocated {counted} times in 10 000 ticks"
     );
 }

@@ -1,10 +1,15 @@
-//! Issue 4 in closed loop with the baseline controller: the six planner scenarios reach their
-//! goals without collision, the obstacles being found by the radar during the run and the
-//! planner re-planning where they cut the path.
+//! Issue 4 in closed loop with the baseline controller (pure pursuit, set explicitly: the
+//! default is the MPC, which `shipped_scenarios.rs` runs on the same scenarios): the six planner
+//! scenarios reach their goals without collision, the obstacles being found by the radar during
+//! the run and the planner re-planning where they cut the path.
 use tests::*;
 
 fn run(name: &str) -> serde_json::Value {
-    run_report(&scenario(name), &out_dir(&format!("plan-{name}")))
+    let out = out_dir(&format!("plan-{name}"));
+    let file = scenario_with_controller(name, "pure_pursuit", &out.with_extension("scenario"));
+    let r = run_report(&file, &out);
+    assert_eq!(r["controller_kind"], "pure_pursuit", "{name}");
+    r
 }
 
 #[test]

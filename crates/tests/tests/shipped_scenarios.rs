@@ -1,5 +1,6 @@
-//! Every shipped scenario of `config/scenarios/` (issue 15): through the three processes, each
-//! ends as its file says — `no_path*` scenarios with outcome `no_path` (and long before their
+//! Every shipped scenario of `config/scenarios/` (issue 15), under the default controller (the
+//! MPC since issue 19, forward and in reverse: `u_turn`, `parking_lot` and `start_facing_away`
+//! among them): through the three processes, each ends as its file says — `no_path*` scenarios with outcome `no_path` (and long before their
 //! `duration_s`), every other one at the goal — with 0 collisions, and the safety supervisor
 //! never intervenes (a healthy run needs no last line of defence). Missing fields fail.
 use tests::*;
@@ -22,7 +23,7 @@ fn every_shipped_scenario_ends_as_intended_without_collision_or_supervisor_stop(
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
         .collect();
     files.sort();
-    assert!(files.len() >= 18, "{} scenarios", files.len());
+    assert!(files.len() >= 21, "{} scenarios", files.len());
     let mut problems = Vec::new();
     for f in &files {
         let name = f.file_stem().unwrap().to_str().unwrap().to_string();
@@ -37,8 +38,8 @@ fn every_shipped_scenario_ends_as_intended_without_collision_or_supervisor_stop(
         let interventions = num(&r, &["controller", "supervisor_interventions"]);
         let t = num(&r, &["sim_time_s"]);
         let line = format!(
-            "{name}: {} after {t:.1} s, {collisions} collisions, {interventions} supervisor interventions",
-            r["outcome"]
+            "{name}: {} after {t:.1} s ({}), {collisions} collisions, {interventions} supervisor interventions",
+            r["outcome"], r["controller_kind"]
         );
         eprintln!("{line}");
         if r["outcome"] != want || collisions != 0.0 || interventions != 0.0 {
