@@ -371,10 +371,11 @@ impl ControllerCore {
                     if !self.mpc_engaged {
                         // Taking over from the hold: the cruise set point starts at the
                         // current speed (not at the hold's 0, which the vRef rate limit would
-                        // turn into seconds of braking from speed) and the steering where
-                        // the wheels are.
+                        // turn into seconds of braking from speed; the MPC keeps it on its
+                        // direction segment's side of zero) and the steering where the wheels
+                        // are.
                         let seed = Actuation {
-                            vref_mps: p.speed.max(0.0),
+                            vref_mps: p.speed,
                             curvature_demand_1pm: self.est.ego.curvature,
                             ..Default::default()
                         };
@@ -391,6 +392,17 @@ impl ControllerCore {
                         time_s: t_ns as f64 * 1e-9,
                     };
                     mpc.step(&inp, mout);
+                    // The MPC moved on past a cusp: so does the followed path's nearest point
+                    // (its lateral error, the off-path re-plan and the supervisor use it). The
+                    // followed path counts a cusp point by the sign of its speed, which may be
+                    // a rounding error's: it steps on to the MPC's direction.
+                    let seg = mpc.segment();
+                    let d = f64::from(seg.dir);
+                    let hi = seg.hi.min(self.path.len().saturating_sub(1));
+                    self.path.nearest = self.path.nearest.max(seg.lo.min(hi));
+                    while self.path.nearest < hi && self.path.direction(self.path.nearest) != d {
+                        self.path.nearest += 1;
+                    }
                     self.mpc_methods = mout.methods[..mout.method_count]
                         .iter()
                         .filter_map(|m| m.method)
