@@ -99,9 +99,11 @@ fn generate_is_deterministic_and_writes_valid_labelled_scenarios() {
             "{name}"
         );
         // The campaign chooses the controller: the files leave it at the default.
+        let text = std::fs::read_to_string(a.join(format!("{name}.toml"))).unwrap();
+        assert!(!text.contains("[controller"), "{name}: {text}");
         assert_eq!(
             l.params.controller.kind,
-            config::ControllerKind::PurePursuit,
+            config::ControllerKind::Mpc,
             "{name}"
         );
     }
