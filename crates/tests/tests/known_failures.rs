@@ -1,0 +1,30 @@
+//! The known failures of issue 15's report campaigns (`config/scenarios/known_failures/`, one
+//! field per failure class; see its README): each should reach its goal without a collision.
+//! Ignored because they do not yet; run with `--ignored` to see where a fix stands.
+use tests::*;
+
+#[test]
+#[ignore = "issue 15: known failures of session 8's campaigns (reversing into an obstacle the front radar never saw, a forward side-swipe, a crosser); passes once each class is fixed"]
+fn known_failure_fields_reach_the_goal_without_collision() {
+    let dir = repo().join("config/scenarios/known_failures");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|f| f.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    let mut bad = Vec::new();
+    for f in &files {
+        let name = f.file_stem().unwrap().to_str().unwrap().to_string();
+        let out = out_dir(&format!("known-{name}"));
+        let r = run_report(f, &out);
+        if r["outcome"] != "goal_reached" || r["collisions"] != 0 {
+            bad.push(format!(
+                "{name}: {} ({} collisions)",
+                r["outcome"], r["collisions"]
+            ));
+        }
+    }
+    assert!(bad.is_empty(), "{bad:#?}");
+}
