@@ -7,8 +7,6 @@ use tests::*;
 /// config/controller.toml `[mpc] static_margin_m` and `moving_margin_m`.
 const STATIC_MARGIN_M: f64 = 0.5;
 const MOVING_MARGIN_M: f64 = 1.0;
-/// How much closer than `STATIC_MARGIN_M` the truth may come (estimate errors on soft rows).
-const STATIC_ESTIMATE_TOLERANCE_M: f64 = 0.05;
 
 /// The moving-obstacle scenarios with the method their file sets (`None`: "auto").
 const SCENARIOS: [(&str, Option<usize>); 9] = [
@@ -80,13 +78,8 @@ fn problems(r: &serde_json::Value) -> Vec<String> {
         clear("min_clearance_static_m"),
         clear("min_clearance_moving_m"),
     );
-    // The rows are soft and written on the estimate (pose and map errors of ~0.1 m each): the
-    // truth may come up to STATIC_ESTIMATE_TOLERANCE_M closer. Since the radar sees the part of
-    // a big obstacle in its beam (issue 15), busy_road under forced Method 2 keeps 0.458 m.
-    if s < STATIC_MARGIN_M - STATIC_ESTIMATE_TOLERANCE_M {
-        p.push(format!(
-            "static clearance {s:.3} m < {STATIC_MARGIN_M} - {STATIC_ESTIMATE_TOLERANCE_M}"
-        ));
+    if s < STATIC_MARGIN_M {
+        p.push(format!("static clearance {s:.3} m < {STATIC_MARGIN_M}"));
     }
     if m < MOVING_MARGIN_M {
         p.push(format!("moving clearance {m:.3} m < {MOVING_MARGIN_M}"));
