@@ -81,26 +81,16 @@ fn all_problems_are_listed_at_once() {
 #[test]
 fn every_shipped_scenario_is_valid() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenarios");
-    let mut n = 0;
-    for f in std::fs::read_dir(&dir).unwrap() {
-        let p = f.unwrap().path();
-        if p.extension().is_some_and(|e| e == "toml") {
-            config::load_scenario(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            n += 1;
-        }
-    }
-    // Every file of the folder was loaded (the count is the folder's, so that a scenario that
-    // stopped loading cannot hide behind the others).
-    let files = std::fs::read_dir(&dir)
+    let files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
-        .filter(|f| {
-            f.as_ref()
-                .unwrap()
-                .path()
-                .extension()
-                .is_some_and(|e| e == "toml")
-        })
-        .count();
-    assert_eq!(n, files);
+        .map(|f| f.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    // Every file of the folder is loaded (the count is the folder's, so that a scenario that
+    // stopped loading cannot hide behind the others).
+    for p in &files {
+        config::load_scenario(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    }
+    let n = files.len();
     assert!(n >= 18, "{n} scenarios");
 }

@@ -546,8 +546,16 @@ impl Supervisor {
     fn choose_decel(&self, k_hit: usize, v0: f64) -> f64 {
         let lo = self.p.comfort_decel_mps2.min(self.max_decel);
         let hi = self.max_decel;
+        // Samples before `k_hit` hit nothing (it is the first hit): the stop must end before
+        // it only when a static obstacle or candidate is hit there, whatever `a` is.
+        let p = self.samples[k_hit];
+        let static_hit = self
+            .near
+            .iter()
+            .filter(|o| o.kind != SupervisorReason::Moving)
+            .any(|o| Self::is_hit(self.clearance(&p, p.t, o), o.c0));
         for a in [lo, 0.5 * (lo + hi), hi] {
-            if self.stop_is_clear(a, v0, k_hit) {
+            if self.stop_is_clear(a, v0, k_hit, static_hit) {
                 return a;
             }
         }
@@ -555,8 +563,8 @@ impl Supervisor {
     }
 
     /// True when braking at `a` from `v0` (after the command and brake lags) stops before the
-    /// static hit at sample `k_hit` and stays clear of every track on the way.
-    fn stop_is_clear(&self, a: f64, v0: f64, k_hit: usize) -> bool {
+    /// static hit at sample `k_hit` (when `static_hit`) and stays clear of every track on the way.
+    fn stop_is_clear(&self, a: f64, v0: f64, k_hit: usize, static_hit: bool) -> bool {
         // Distance to standstill: the lag at v0, then v0² / 2a.
         let d_stop = v0 * self.lag_s + v0 * v0 / (2.0 * a);
         // The last sample known clear of everything static.
@@ -565,8 +573,6 @@ impl Supervisor {
         } else {
             self.samples[k_hit - 1].s
         };
-        let static_hit = self.near.iter().any(|o| o.kind != SupervisorReason::Moving)
-            && self.static_hit_before(k_hit + 1);
         if static_hit && d_stop > s_clear {
             return false;
         }
@@ -600,15 +606,5 @@ impl Supervisor {
             t += SAMPLE_S;
         }
         true
-    }
-
-    /// True when some sample before `k_end` hits a static obstacle or candidate.
-    fn static_hit_before(&self, k_end: usize) -> bool {
-        self.samples[..k_end.min(self.n_samples)].iter().any(|p| {
-            self.near
-                .iter()
-                .filter(|o| o.kind != SupervisorReason::Moving)
-                .any(|o| Self::is_hit(self.clearance(p, p.t, o), o.c0))
-        })
     }
 }

@@ -298,12 +298,10 @@ impl ControllerCore {
                 // that starts at speed cannot stand and look: it plans at once.)
                 let e = self.est.ego.pose;
                 let mut pending = false;
-                let reach2 = INITIAL_LOOK_M * INITIAL_LOOK_M;
                 self.estimator.map().for_each_static_candidate(
                     self.params.controller.supervisor.candidate_min_hits,
                     |x, y, r| {
-                        let d = (x - e.x).hypot(y - e.y) - r;
-                        pending |= d * d.abs() < reach2;
+                        pending |= (x - e.x).hypot(y - e.y) - r < INITIAL_LOOK_M;
                     },
                 );
                 let looked = !pending

@@ -159,3 +159,49 @@ pub fn scenario_with_controller(name: &str, kind: &str, dir: &Path) -> PathBuf {
     std::fs::write(&file, lines.join("\n") + "\n").expect("write the scenario copy");
     file
 }
+
+/// The `*.toml` files of `dir`, sorted by name.
+pub fn scenario_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|f| f.expect("directory entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// A map of the circles `(x, y, radius)`, each confirmed with 20 detections.
+pub fn map_of(obstacles: &[(f64, f64, f64)]) -> ipc_types::MapSnapshot {
+    let mut m = ipc_types::MapSnapshot::default();
+    for (i, &(x, y, radius)) in obstacles.iter().enumerate() {
+        m.obstacles[i] = ipc_types::MapObstacle {
+            x,
+            y,
+            radius,
+            id: i as u32 + 1,
+            hits: 20,
+        };
+    }
+    m.count = obstacles.len() as u32;
+    m
+}
+
+/// What a controller that ignores obstacles predicts from `s`: straight on at `v` for 4 s, in
+/// the MPC's 0.1 s steps.
+pub fn straight_prediction(
+    s: &ipc_types::TruckState,
+    v: f64,
+    out: &mut [controller::mpc::PredictedPoint; 41],
+) {
+    let (sn, cs) = s.psi.sin_cos();
+    for (k, p) in out.iter_mut().enumerate() {
+        let d = v * 0.1 * k as f64;
+        *p = controller::mpc::PredictedPoint {
+            x: s.x + d * cs,
+            y: s.y + d * sn,
+            heading: s.psi,
+            speed: v,
+        };
+    }
+}

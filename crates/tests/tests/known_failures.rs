@@ -7,12 +7,7 @@ use tests::*;
 #[ignore = "issue 15: known failures of session 8's campaigns (reversing into an obstacle the front radar never saw, a forward side-swipe, a crosser); passes once each class is fixed"]
 fn known_failure_fields_reach_the_goal_without_collision() {
     let dir = repo().join("config/scenarios/known_failures");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|f| f.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
+    let files = scenario_files(&dir);
     assert!(!files.is_empty());
     let mut bad = Vec::new();
     for f in &files {

@@ -17,12 +17,7 @@ fn num(r: &serde_json::Value, path: &[&str]) -> f64 {
 #[test]
 fn every_shipped_scenario_ends_as_intended_without_collision_or_supervisor_stop() {
     let dir = repo().join("config/scenarios");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|f| f.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .collect();
-    files.sort();
+    let files = scenario_files(&dir);
     assert!(files.len() >= 21, "{} scenarios", files.len());
     let mut problems = Vec::new();
     for f in &files {

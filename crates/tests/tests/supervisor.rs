@@ -8,8 +8,8 @@ use controller::mpc::PredictedPoint;
 use controller::path::TrackedPath;
 use controller::supervisor::{Supervisor, SupervisorInput};
 use ipc_types::{
-    Actuation, ActuationMode, MapObstacle, MapSnapshot, MotionModel, PathMsg, Pose,
-    SupervisorReason, Track, TrackList, TruckState,
+    Actuation, ActuationMode, MapSnapshot, MotionModel, PathMsg, Pose, SupervisorReason, Track,
+    TrackList, TruckState,
 };
 use plant_sim::model::{Inputs, Powertrain, TruckModel};
 
@@ -17,35 +17,6 @@ fn params() -> config::Params {
     config::load_scenario(&tests::scenario("straight"))
         .unwrap()
         .params
-}
-
-fn map_with(obstacles: &[(f64, f64, f64)]) -> MapSnapshot {
-    let mut m = MapSnapshot::default();
-    for (i, &(x, y, r)) in obstacles.iter().enumerate() {
-        m.obstacles[i] = MapObstacle {
-            x,
-            y,
-            radius: r,
-            id: i as u32 + 1,
-            hits: 20,
-        };
-    }
-    m.count = obstacles.len() as u32;
-    m
-}
-
-/// What a controller that ignores obstacles predicts: straight on at `v` for 4 s.
-fn straight_prediction(s: &TruckState, v: f64, out: &mut [PredictedPoint; 41]) {
-    let (sn, cs) = s.psi.sin_cos();
-    for (k, p) in out.iter_mut().enumerate() {
-        let d = v * 0.1 * k as f64;
-        *p = PredictedPoint {
-            x: s.x + d * cs,
-            y: s.y + d * sn,
-            heading: s.psi,
-            speed: v,
-        };
-    }
 }
 
 struct Run {
@@ -92,7 +63,7 @@ fn drive_straight_at(
             tr.y = t0.y + t0.speed * t0.heading.sin() * t;
         }
         let tracks = &now;
-        straight_prediction(&s, v, &mut pred);
+        tests::straight_prediction(&s, v, &mut pred);
         let mut cmd = Actuation {
             vref_mps: v,
             ..Default::default()
@@ -152,7 +123,7 @@ fn a_truck_at_6_mps_towards_a_wall_it_cannot_steer_around_stops_before_it() {
     let p = params();
     // A 6 m obstacle centred on the lane, its near edge 20 m ahead of the rear axle (about
     // 16 m ahead of the front bumper): no steering gets round it at 6 m/s.
-    let map = map_with(&[(26.0, 0.0, 6.0)]);
+    let map = tests::map_of(&[(26.0, 0.0, 6.0)]);
     let run = drive_straight_at(&p, &map, &TrackList::default(), 6.0, 12.0);
     assert!(
         run.min_clearance > 0.0,
@@ -177,7 +148,7 @@ fn the_same_drive_without_the_supervisor_hits_the_obstacle() {
     // The test above is not passing by accident: switched off, the same run collides.
     let mut p = params();
     p.controller.supervisor.enabled = false;
-    let map = map_with(&[(26.0, 0.0, 6.0)]);
+    let map = tests::map_of(&[(26.0, 0.0, 6.0)]);
     let run = drive_straight_at(&p, &map, &TrackList::default(), 6.0, 12.0);
     assert!(run.min_clearance < 0.0, "clearance {}", run.min_clearance);
     assert_eq!(run.interventions, 0);
@@ -219,7 +190,7 @@ fn path_verdict(clearance: f64) -> SupervisorReason {
     let p = params();
     let hw = p.vehicle.footprint().half_width_m;
     let r = 1.5;
-    let map = map_with(&[(14.0, hw + clearance + r, r)]);
+    let map = tests::map_of(&[(14.0, hw + clearance + r, r)]);
     let mut msg: Box<PathMsg> = Box::default();
     let start = Pose {
         x: 0.0,
@@ -267,7 +238,7 @@ fn unconfirmed_candidates_count_as_obstacles() {
         ..Default::default()
     };
     let mut pred = [PredictedPoint::default(); 41];
-    straight_prediction(&s, 6.0, &mut pred);
+    tests::straight_prediction(&s, 6.0, &mut pred);
     let path = TrackedPath::default();
     let map = MapSnapshot::default();
     let tracks = TrackList::default();

@@ -6,10 +6,7 @@ use controller::alloc_count::{counted, CountingAlloc};
 use controller::mpc::PredictedPoint;
 use controller::path::TrackedPath;
 use controller::supervisor::{Supervisor, SupervisorInput};
-use ipc_types::{
-    Actuation, MapObstacle, MapSnapshot, MotionModel, SupervisorReason, Track, TrackList,
-    TruckState,
-};
+use ipc_types::{Actuation, MotionModel, SupervisorReason, Track, TrackList, TruckState};
 
 #[global_allocator]
 static A: CountingAlloc = CountingAlloc;
@@ -20,36 +17,10 @@ fn params() -> config::Params {
         .params
 }
 
-fn map_with(obstacles: &[(f64, f64, f64)]) -> MapSnapshot {
-    let mut m = MapSnapshot::default();
-    for (i, &(x, y, r)) in obstacles.iter().enumerate() {
-        m.obstacles[i] = MapObstacle {
-            x,
-            y,
-            radius: r,
-            id: i as u32 + 1,
-            hits: 20,
-        };
-    }
-    m.count = obstacles.len() as u32;
-    m
-}
-
-fn straight_prediction(s: &TruckState, v: f64, out: &mut [PredictedPoint; 41]) {
-    for (k, p) in out.iter_mut().enumerate() {
-        *p = PredictedPoint {
-            x: s.x + v * 0.1 * k as f64,
-            y: s.y,
-            heading: 0.0,
-            speed: v,
-        };
-    }
-}
-
 #[test]
 fn the_supervisor_step_allocates_nothing_intervening_or_not() {
     let p = params();
-    let map = map_with(&[
+    let map = tests::map_of(&[
         (26.0, 0.0, 6.0),
         (10.0, 9.0, 2.0),
         (40.0, -7.0, 3.0),
@@ -86,7 +57,7 @@ fn the_supervisor_step_allocates_nothing_intervening_or_not() {
                 v,
                 ..Default::default()
             };
-            straight_prediction(&s, v, &mut pred);
+            tests::straight_prediction(&s, v, &mut pred);
             let inp = SupervisorInput {
                 x,
                 y: 0.0,
