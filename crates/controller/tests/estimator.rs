@@ -31,7 +31,7 @@ struct Run {
 impl Run {
     fn eval(&self) -> EstimatorEval {
         let map = self.outputs.last().unwrap().map;
-        let inp = EvalInput::new(&self.states, &self.truths, &map, &self.setup.sensors.radar);
+        let inp = EvalInput::new(&self.states, &self.truths, &map, &self.setup.sensors);
         evaluate(&inp)
     }
     fn t(&self, k: usize) -> f64 {

@@ -60,6 +60,42 @@ pub fn circle_in_view(dx: f64, dy: f64, r: f64, heading: f64, range_m: f64, half
     bearing.abs() - (r / d).asin() <= half_fov
 }
 
+/// Where a radar sits on the truck and what it covers: `mount_x_m` ahead of the rear axle
+/// along the body axis, facing `mount_yaw_rad` from the heading, out to `range_m` within
+/// ±`half_fov_rad`. The plant, the estimator and the evaluation share this one visibility rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadarMount {
+    /// Mounting distance ahead of the rear axle [m] (negative: behind it).
+    pub mount_x_m: f64,
+    /// Boresight relative to the heading [rad].
+    pub mount_yaw_rad: f64,
+    /// Largest range [m].
+    pub range_m: f64,
+    /// Half the field of view [rad].
+    pub half_fov_rad: f64,
+}
+
+impl RadarMount {
+    /// The radar's position for a truck at `(x, y)` with heading `psi`.
+    pub fn position(&self, x: f64, y: f64, psi: f64) -> (f64, f64) {
+        let (s, c) = psi.sin_cos();
+        (x + self.mount_x_m * c, y + self.mount_x_m * s)
+    }
+
+    /// True when some part of the circle `(ox, oy, r)` is in view ([`circle_in_view`]).
+    pub fn sees(&self, x: f64, y: f64, psi: f64, ox: f64, oy: f64, r: f64) -> bool {
+        let (rx, ry) = self.position(x, y, psi);
+        circle_in_view(
+            ox - rx,
+            oy - ry,
+            r,
+            psi + self.mount_yaw_rad,
+            self.range_m,
+            self.half_fov_rad,
+        )
+    }
+}
+
 /// Mean Earth radius used by the flat-Earth conversion [m] (WGS84 semi-major axis).
 pub const EARTH_RADIUS_M: f64 = 6_378_137.0;
 

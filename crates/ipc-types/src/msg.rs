@@ -24,6 +24,8 @@ pub const MAX_IMU_PER_FRAME: usize = 8;
 pub const MAX_WHEEL_PER_FRAME: usize = 8;
 /// Detections in one radar scan.
 pub const MAX_RADAR_DETECTIONS: usize = 32;
+/// Radars on the truck: front (the thesis's), rear, left, right.
+pub const NUM_RADARS: usize = 4;
 /// Static obstacles the controller's map can hold.
 pub const MAX_MAP_OBSTACLES: usize = 64;
 /// Moving-obstacle tracks.
@@ -205,8 +207,10 @@ pub struct SensorFrame {
     pub imu: [ImuSample; MAX_IMU_PER_FRAME],
     /// Wheel-speed samples of this period.
     pub wheel: [WheelSpeedSample; MAX_WHEEL_PER_FRAME],
-    /// Radar scan, if one was produced in this period.
+    /// Front radar scan (the thesis's radar), if one was produced in this period.
     pub radar: RadarScan,
+    /// Scans of the rear, left and right radars (radars 1, 2, 3), if produced in this period.
+    pub surround: [RadarScan; NUM_RADARS - 1],
 }
 
 impl Default for SensorFrame {
@@ -221,11 +225,28 @@ impl Default for SensorFrame {
             imu: [ImuSample::default(); MAX_IMU_PER_FRAME],
             wheel: [WheelSpeedSample::default(); MAX_WHEEL_PER_FRAME],
             radar: RadarScan::default(),
+            surround: [RadarScan::default(); NUM_RADARS - 1],
         }
     }
 }
 
 impl SensorFrame {
+    /// Radar `i`'s scan (0: front, 1: rear, 2: left, 3: right); panics past [`NUM_RADARS`].
+    pub fn radar_scan(&self, i: usize) -> &RadarScan {
+        if i == 0 {
+            &self.radar
+        } else {
+            &self.surround[i - 1]
+        }
+    }
+    /// Radar `i`'s scan, mutable.
+    pub fn radar_scan_mut(&mut self, i: usize) -> &mut RadarScan {
+        if i == 0 {
+            &mut self.radar
+        } else {
+            &mut self.surround[i - 1]
+        }
+    }
     /// The valid IMU samples.
     pub fn imu(&self) -> &[ImuSample] {
         &self.imu[..(self.imu_count as usize).min(MAX_IMU_PER_FRAME)]

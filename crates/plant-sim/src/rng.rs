@@ -43,6 +43,9 @@ pub mod streams {
     pub const RADAR: u64 = 4;
     /// Radar clutter (fault injection).
     pub const CLUTTER: u64 = 5;
+    /// (measurement noise, clutter) of each radar of `SensorParams::radars` (front, rear, left,
+    /// right); the front one keeps the streams it had before the other radars existed.
+    pub const RADARS: [(u64, u64); 4] = [(RADAR, CLUTTER), (6, 7), (8, 9), (10, 11)];
 }
 
 /// xoshiro256\*\* generator with a cached second Box–Muller sample.

@@ -7,8 +7,9 @@
 //! - IMU (2.2.3): yaw rate `v c` (2.6), longitudinal acceleration `a_x` (2.1) and lateral
 //!   acceleration `v² c`, each plus noise. The accelerations are kinematic (gravity-compensated):
 //!   the slope's `g sin α` is not added to the longitudinal value.
-//! - Radar (2.2.2): mounted `mount_x_m` ahead of the rear axle on the centre line, facing the
-//!   heading. An active obstacle (static or moving) is detected when the nearest point of its
+//! - Radar (2.2.2): mounted `mount_x_m` ahead of the rear axle on the centre line, facing
+//!   `mount_yaw_rad` from the heading (the front radar 0, the rear radar π; each can be
+//!   disabled). An active obstacle (static or moving) is detected when the nearest point of its
 //!   circle is within `range_m` of the radar and some part of it is within ±fov/2 (its centre's
 //!   bearing less its angular half-width asin(r/d): a big obstacle beside the truck reflects
 //!   from the part in the beam). Each
@@ -16,9 +17,11 @@
 //!   change of that range, from both velocities including the radar's yaw-induced lateral
 //!   velocity) and radius, each plus noise; the list is ordered nearest first (by the reported
 //!   range, ties by obstacle id), cut at `capacity`, and the rest is counted in `overflow`.
+//!   Bearings are relative to the vehicle heading for both radars.
 //!
 //! Sample times are whole multiples of each sensor's period (`round(1e9 / rate_hz)` ns) from
-//! t = 0. A sample taken at a time between two integration sub-steps uses the truth linearly
+//! t = 0, each radar's shifted by its `offset_s` (radars are not synchronised, and the map
+//! takes at most one detection per obstacle and scan time). A sample taken at a time between two integration sub-steps uses the truth linearly
 //! interpolated between them (exact at the defaults, whose periods are multiples of 1 ms).
 //!
 //! Faults: during `[gps_dropout_start_s, +gps_dropout_duration_s)` no GPS fix is produced; the
@@ -38,7 +41,7 @@ use config::SensorParams;
 use ipc_types::geometry::{wrap_angle, LocalFrame};
 use ipc_types::{
     GpsFix, ImuSample, RadarDetection, SensorFrame, TruckState, WheelSpeedSample,
-    MAX_IMU_PER_FRAME, MAX_RADAR_DETECTIONS, MAX_WHEEL_PER_FRAME, MAX_WORLD_OBSTACLES,
+    MAX_IMU_PER_FRAME, MAX_RADAR_DETECTIONS, MAX_WHEEL_PER_FRAME, MAX_WORLD_OBSTACLES, NUM_RADARS,
 };
 
 /// Radius reported for a clutter detection is drawn uniformly from this range [m].
@@ -79,18 +82,32 @@ pub struct SensorStats {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Schedule {
     period_ns: u64,
+    offset_ns: u64,
     next: u64,
 }
 
 impl Schedule {
     fn new(rate_hz: f64) -> Self {
+        Self::with_offset(rate_hz, 0.0)
+    }
+    /// Samples at `offset_s + k / rate_hz` (the offset is taken modulo the period).
+    fn with_offset(rate_hz: f64, offset_s: f64) -> Self {
+        let period_ns = ((1e9 / rate_hz).round() as u64).max(1);
+        let offset_ns = if offset_s.is_finite() && offset_s > 0.0 {
+            ((offset_s * 1e9).round() as u64) % period_ns
+        } else {
+            0
+        };
         Self {
-            period_ns: ((1e9 / rate_hz).round() as u64).max(1),
+            period_ns,
+            offset_ns,
             next: 0,
         }
     }
     fn next_time(&self) -> u64 {
-        self.next.saturating_mul(self.period_ns)
+        self.next
+            .saturating_mul(self.period_ns)
+            .saturating_add(self.offset_ns)
     }
 }
 
@@ -99,8 +116,23 @@ enum Kind {
     Gps,
     Wheel,
     Imu,
-    Radar,
+    /// Radar `i` of [`SensorParams::radars`] (0: the front radar).
+    Radar(u8),
 }
+
+impl Kind {
+    fn index(self) -> usize {
+        match self {
+            Kind::Gps => 0,
+            Kind::Wheel => 1,
+            Kind::Imu => 2,
+            Kind::Radar(i) => 3 + i as usize,
+        }
+    }
+}
+
+/// Sensor kinds with a NaN fault flag: GPS, wheel, IMU and every radar.
+const KINDS: usize = 3 + NUM_RADARS;
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Candidate {
@@ -116,18 +148,17 @@ pub struct Sensors {
     gps: Schedule,
     wheel: Schedule,
     imu: Schedule,
-    radar: Schedule,
+    radar: [Schedule; NUM_RADARS],
     rng_gps: Rng,
     rng_wheel: Rng,
     rng_imu: Rng,
-    rng_radar: Rng,
-    rng_clutter: Rng,
+    rng_radar: [Rng; NUM_RADARS],
+    rng_clutter: [Rng; NUM_RADARS],
     gps_dropout_ns: Option<(u64, u64)>,
     gps_jump_at_ns: Option<u64>,
     nan_at_ns: Option<u64>,
     gps_jump_pending: bool,
-    nan_pending: [bool; 4],
-    capacity: usize,
+    nan_pending: [bool; KINDS],
     candidates: [Candidate; MAX_WORLD_OBSTACLES + 1],
     stats: SensorStats,
 }
@@ -157,12 +188,14 @@ impl Sensors {
             gps: Schedule::new(p.gps.rate_hz),
             wheel: Schedule::new(p.wheel_speed.rate_hz),
             imu: Schedule::new(p.imu.rate_hz),
-            radar: Schedule::new(p.radar.rate_hz),
+            radar: p
+                .radars()
+                .map(|r| Schedule::with_offset(r.rate_hz, r.offset_s)),
             rng_gps: Rng::stream(seed, streams::GPS),
             rng_wheel: Rng::stream(seed, streams::WHEEL),
             rng_imu: Rng::stream(seed, streams::IMU),
-            rng_radar: Rng::stream(seed, streams::RADAR),
-            rng_clutter: Rng::stream(seed, streams::CLUTTER),
+            rng_radar: streams::RADARS.map(|(m, _)| Rng::stream(seed, m)),
+            rng_clutter: streams::RADARS.map(|(_, c)| Rng::stream(seed, c)),
             gps_dropout_ns: fault_time(p.faults.gps_dropout_start_s).map(|t0| {
                 (
                     t0,
@@ -172,14 +205,16 @@ impl Sensors {
             gps_jump_at_ns: fault_time(p.faults.gps_jump_at_s),
             nan_at_ns: fault_time(p.faults.nan_at_s),
             gps_jump_pending: fault_time(p.faults.gps_jump_at_s).is_some(),
-            nan_pending: [fault_time(p.faults.nan_at_s).is_some(); 4],
-            capacity: (p.radar.capacity as usize).min(MAX_RADAR_DETECTIONS),
+            nan_pending: [fault_time(p.faults.nan_at_s).is_some(); KINDS],
             candidates: [Candidate::default(); MAX_WORLD_OBSTACLES + 1],
             stats: SensorStats::default(),
         };
         for (sensor, sched, cap) in [
             ("sensors.gps.rate_hz", s.gps, 1),
-            ("sensors.radar.rate_hz", s.radar, 1),
+            ("sensors.radar.rate_hz", s.radar[0], 1),
+            ("sensors.rear_radar.rate_hz", s.radar[1], 1),
+            ("sensors.left_radar.rate_hz", s.radar[2], 1),
+            ("sensors.right_radar.rate_hz", s.radar[3], 1),
             ("sensors.imu.rate_hz", s.imu, MAX_IMU_PER_FRAME as u64),
             (
                 "sensors.wheel_speed.rate_hz",
@@ -206,12 +241,10 @@ impl Sensors {
 
     /// Skips the samples at t = 0 (used when the first frame is not requested).
     pub fn skip_initial(&mut self) {
-        for s in [
-            &mut self.gps,
-            &mut self.wheel,
-            &mut self.imu,
-            &mut self.radar,
-        ] {
+        for s in [&mut self.gps, &mut self.wheel, &mut self.imu]
+            .into_iter()
+            .chain(self.radar.iter_mut())
+        {
             if s.next == 0 {
                 s.next = 1;
             }
@@ -233,13 +266,21 @@ impl Sensors {
         world: &World,
         frame: &mut SensorFrame,
     ) {
-        for kind in [Kind::Gps, Kind::Wheel, Kind::Imu, Kind::Radar] {
+        for kind in [
+            Kind::Gps,
+            Kind::Wheel,
+            Kind::Imu,
+            Kind::Radar(0),
+            Kind::Radar(1),
+            Kind::Radar(2),
+            Kind::Radar(3),
+        ] {
             loop {
                 let sched = match kind {
                     Kind::Gps => &mut self.gps,
                     Kind::Wheel => &mut self.wheel,
                     Kind::Imu => &mut self.imu,
-                    Kind::Radar => &mut self.radar,
+                    Kind::Radar(i) => &mut self.radar[i as usize],
                 };
                 let ts = sched.next_time();
                 if ts > t1_ns {
@@ -255,20 +296,17 @@ impl Sensors {
                     Kind::Gps => self.sample_gps(ts, &st, frame),
                     Kind::Wheel => self.sample_wheel(ts, &st, frame),
                     Kind::Imu => self.sample_imu(ts, &st, model, u, frame),
-                    Kind::Radar => self.sample_radar(ts, &st, world, frame),
+                    Kind::Radar(i) if self.p.radars()[i as usize].enabled => {
+                        self.sample_radar(ts, &st, world, frame, i as usize)
+                    }
+                    Kind::Radar(_) => {}
                 }
             }
         }
     }
 
     fn take_nan(&mut self, kind: Kind, ts: u64) -> bool {
-        let i = kind as usize;
-        if self.nan_pending[i] && self.nan_at_ns.is_some_and(|t| ts >= t) {
-            self.nan_pending[i] = false;
-            true
-        } else {
-            false
-        }
+        take_nan(&mut self.nan_pending, self.nan_at_ns, kind, ts)
     }
 
     fn sample_gps(&mut self, ts: u64, st: &TruckState, frame: &mut SensorFrame) {
@@ -352,9 +390,21 @@ impl Sensors {
         self.stats.imu_samples += 1;
     }
 
-    fn sample_radar(&mut self, ts: u64, st: &TruckState, world: &World, frame: &mut SensorFrame) {
+    fn sample_radar(
+        &mut self,
+        ts: u64,
+        st: &TruckState,
+        world: &World,
+        frame: &mut SensorFrame,
+        i: usize,
+    ) {
         let t_s = ts as f64 * 1e-9;
-        let r = &self.p.radar;
+        let r = self.p.radars()[i];
+        let rng_radar = &mut self.rng_radar[i];
+        let rng_clutter = &mut self.rng_clutter[i];
+        let scan = frame.radar_scan_mut(i);
+        let kind = Kind::Radar(i as u8);
+        let capacity = (r.capacity as usize).min(MAX_RADAR_DETECTIONS);
         let (sin_psi, cos_psi) = st.psi.sin_cos();
         let px = st.x + r.mount_x_m * cos_psi;
         let py = st.y + r.mount_x_m * sin_psi;
@@ -373,7 +423,10 @@ impl Sensors {
             let d = dx.hypot(dy);
             let range = (d - o.radius).max(0.0);
             let bearing = wrap_angle(dy.atan2(dx) - st.psi);
-            if !ipc_types::geometry::circle_in_view(dx, dy, o.radius, st.psi, r.range_m, half_fov) {
+            let boresight = st.psi + r.mount_yaw_rad;
+            if !ipc_types::geometry::circle_in_view(
+                dx, dy, o.radius, boresight, r.range_m, half_fov,
+            ) {
                 continue;
             }
             let range_rate = if d > 0.0 {
@@ -382,25 +435,22 @@ impl Sensors {
                 0.0
             };
             let det = RadarDetection {
-                range_m: (range + self.rng_radar.normal(r.range_std_m)).max(0.0),
-                bearing_rad: wrap_angle(bearing + self.rng_radar.normal(r.bearing_std_rad)),
-                range_rate_mps: range_rate + self.rng_radar.normal(r.range_rate_std_mps),
-                radius_m: (o.radius + self.rng_radar.normal(r.radius_std_m)).max(0.0),
+                range_m: (range + rng_radar.normal(r.range_std_m)).max(0.0),
+                bearing_rad: wrap_angle(bearing + rng_radar.normal(r.bearing_std_rad)),
+                range_rate_mps: range_rate + rng_radar.normal(r.range_rate_std_mps),
+                radius_m: (o.radius + rng_radar.normal(r.radius_std_m)).max(0.0),
             };
             self.candidates[n] = Candidate { det, id: id as u32 };
             n += 1;
         }
         let p_clutter = self.p.faults.radar_clutter_probability;
-        if self.rng_clutter.uniform() < p_clutter {
-            let bearing = self.rng_clutter.uniform_in(-half_fov, half_fov);
+        if rng_clutter.uniform() < p_clutter {
+            let bearing = wrap_angle(r.mount_yaw_rad + rng_clutter.uniform_in(-half_fov, half_fov));
             let det = RadarDetection {
-                range_m: self.rng_clutter.uniform_in(0.5, r.range_m),
+                range_m: rng_clutter.uniform_in(0.5, r.range_m),
                 bearing_rad: bearing,
-                range_rate_mps: -st.v * bearing.cos()
-                    + self.rng_clutter.normal(r.range_rate_std_mps),
-                radius_m: self
-                    .rng_clutter
-                    .uniform_in(CLUTTER_RADIUS_M.0, CLUTTER_RADIUS_M.1),
+                range_rate_mps: -st.v * bearing.cos() + rng_clutter.normal(r.range_rate_std_mps),
+                radius_m: rng_clutter.uniform_in(CLUTTER_RADIUS_M.0, CLUTTER_RADIUS_M.1),
             };
             self.candidates[n] = Candidate { det, id: u32::MAX };
             n += 1;
@@ -413,8 +463,7 @@ impl Sensors {
                 .total_cmp(&b.det.range_m)
                 .then(a.id.cmp(&b.id))
         });
-        let count = n.min(self.capacity);
-        let scan = &mut frame.radar;
+        let count = n.min(capacity);
         if scan.valid {
             self.stats.samples_lost += 1;
         }
@@ -428,7 +477,7 @@ impl Sensors {
         for slot in scan.detections.iter_mut().skip(count) {
             *slot = RadarDetection::default();
         }
-        if self.take_nan(Kind::Radar, ts) {
+        if take_nan(&mut self.nan_pending, self.nan_at_ns, kind, ts) {
             if scan.count == 0 {
                 scan.count = 1;
             }
@@ -444,6 +493,17 @@ impl Sensors {
         }
         self.stats.radar_scans += 1;
         self.stats.radar_overflow += (n - count) as u64;
+    }
+}
+
+/// True once per sensor kind: its first sample at or after the NaN fault time.
+fn take_nan(pending: &mut [bool; KINDS], nan_at_ns: Option<u64>, kind: Kind, ts: u64) -> bool {
+    let i = kind.index();
+    if pending[i] && nan_at_ns.is_some_and(|t| ts >= t) {
+        pending[i] = false;
+        true
+    } else {
+        false
     }
 }
 

@@ -75,6 +75,49 @@ fn radar_sees_only_inside_range_and_field_of_view() {
 }
 
 #[test]
+fn rear_and_side_radars_cover_what_the_front_radar_does_not() {
+    // Behind (rear radar at x = -0.5, facing back), left and right (side radars at x = 2.05),
+    // each 15 m from its radar's centre-line position; truck at the origin facing +X, at rest.
+    let text = format!(
+        "{}[[static_obstacle]]\nx = -16.5\ny = 0.0\nradius = 1.0\n\
+         [[static_obstacle]]\nx = 2.05\ny = 16.0\nradius = 1.0\n\
+         [[static_obstacle]]\nx = 2.05\ny = -16.0\nradius = 1.0\n",
+        common::NO_NOISE
+    );
+    let l = common::scenario(&text);
+    let f = &frames(&l, 0)[0];
+    assert!(f.radar.valid);
+    assert_eq!(f.radar.count, 0, "the front radar sees none of them");
+    for (i, bearing) in [(1, PI), (2, 0.5 * PI), (3, -0.5 * PI)] {
+        let scan = f.radar_scan(i);
+        assert!(scan.valid, "radar {i}");
+        let d = scan.detections();
+        assert_eq!(d.len(), 1, "radar {i}: {d:?}");
+        assert!((d[0].range_m - 15.0).abs() < 1e-9, "radar {i}: {d:?}");
+        let err = ipc_types::geometry::wrap_angle(d[0].bearing_rad - bearing);
+        assert!(
+            err.abs() < 1e-9,
+            "radar {i}: bearing from the heading: {d:?}"
+        );
+    }
+
+    // Disabled radars produce no scans.
+    let off = text
+        .replace(
+            "[sensors.rear_radar]\n",
+            "[sensors.rear_radar]\nenabled = false\n",
+        )
+        .replace(
+            "[sensors.left_radar]\n",
+            "[sensors.left_radar]\nenabled = false\n",
+        );
+    let l = common::scenario(&off);
+    let f = &frames(&l, 0)[0];
+    assert!(!f.radar_scan(1).valid && !f.radar_scan(2).valid);
+    assert_eq!(f.radar_scan(3).count, 1);
+}
+
+#[test]
 fn radar_range_rate_of_moving_obstacles() {
     let text = format!(
         "{}{}",

@@ -1,10 +1,10 @@
-//! The known failures of issue 15's report campaigns (`config/scenarios/known_failures/`, one
-//! field per failure class; see its README): each should reach its goal without a collision.
+//! The known failures of issue 15 (`config/scenarios/known_failures/`, one scenario per
+//! failure class; see its README): each should reach its goal without a collision.
 //! Ignored because they do not yet; run with `--ignored` to see where a fix stands.
 use tests::*;
 
 #[test]
-#[ignore = "issue 15: known failures of session 8's campaigns (reversing into an obstacle the front radar never saw, a forward side-swipe, a crosser); passes once each class is fixed"]
+#[ignore = "issue 15: known failures found in session 9 (a walking-pace crosser mapped as static, a wide slow crosser followed off the road); passes once each class is fixed"]
 fn known_failure_fields_reach_the_goal_without_collision() {
     let dir = repo().join("config/scenarios/known_failures");
     let files = scenario_files(&dir);

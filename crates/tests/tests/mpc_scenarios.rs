@@ -161,31 +161,22 @@ fn every_scenario_under_every_forced_method_keeps_the_margins() {
 }
 
 #[test]
-fn a_truck_standing_still_off_its_path_asks_for_a_new_plan_and_the_run_goes_on() {
-    // busy_road under forced methods at other seeds where the truck comes to a standstill away
-    // from its goal and asks for a `Stuck` re-plan. Session 8 (radar field of view, start-up
-    // look, re-plans that start at the truck's curvature): Method 2 at seed 3 and Method 3 at
-    // seed 4 (also Method 2 at seed 4 and Method 3 at seed 5); Method 2 at seed 2, the other
-    // case of session 7, no longer stands still. Without the `Stuck` request such a truck stood
-    // until the 90 s timeout.
-    for (method, seed) in [("2", "3"), ("3", "4")] {
-        let (r, out) = run_with("busy_road", Some(method), Some(seed));
-        println!("busy_road --method {method} --seed {seed}: {}", summary(&r));
-        let requests: Vec<ipc_types::msg::PlanRequest> =
-            read_log(&out.join("log/plan_request.bin"));
-        let stuck = requests
-            .iter()
-            .filter(|q| q.reason == ipc_types::msg::ReplanReason::Stuck)
-            .count();
-        assert!(
-            stuck >= 1,
-            "Method {method}, seed {seed}: no Stuck request among {}",
-            requests.len()
-        );
-        assert_eq!(
-            r["outcome"], "goal_reached",
-            "Method {method}, seed {seed}: {r}"
-        );
-        assert_eq!(r["collisions"], 0);
-    }
+fn a_truck_standing_still_away_from_its_goal_asks_for_a_new_plan_and_the_run_goes_on() {
+    // `slow_wide_crossing`: the truck yields to a wide vehicle crossing at 1.2 m/s and stands
+    // still for longer than `replan.stuck_s`, so it asks for a `Stuck` re-plan from where it
+    // stands, and then drives on to the goal. (Sessions 7 and 8 used busy_road under forced
+    // methods at other seeds; since session 9's rear and side radars none of busy_road, parking_lot,
+    // start_facing_away, u_turn, narrow_passage or two_obstacles at seeds 1-3 under any method
+    // stands still any more.) Without the `Stuck` request a truck that stopped beside an
+    // obstacle, off its path, stood until the timeout.
+    let (r, out) = run_with("slow_wide_crossing", None, None);
+    println!("slow_wide_crossing: {}", summary(&r));
+    let requests: Vec<ipc_types::msg::PlanRequest> = read_log(&out.join("log/plan_request.bin"));
+    let stuck = requests
+        .iter()
+        .filter(|q| q.reason == ipc_types::msg::ReplanReason::Stuck)
+        .count();
+    assert!(stuck >= 1, "no Stuck request among {}", requests.len());
+    assert_eq!(r["outcome"], "goal_reached", "{r}");
+    assert_eq!(r["collisions"], 0);
 }

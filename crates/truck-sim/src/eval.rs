@@ -633,7 +633,7 @@ pub fn build_report(
         &rec.states,
         &rec.truths,
         final_map,
-        &p.sensors.radar,
+        &p.sensors,
     ));
     let (lat_rms, lat_max) = rms_and_max(&rec.lateral_errors);
     let (true_lat_rms, true_lat_max) = rms_and_max(&true_lateral_errors(rec));

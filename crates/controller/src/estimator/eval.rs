@@ -3,7 +3,7 @@
 //! its results are never fed back to the controller. Not the hot path: it may allocate.
 
 use super::tracker::predict_track;
-use ipc_types::geometry::wrap_angle;
+use ipc_types::geometry::{wrap_angle, RadarMount};
 use ipc_types::{ControllerState, MapSnapshot, MotionModel, Truth};
 
 /// What the evaluation needs.
@@ -15,12 +15,8 @@ pub struct EvalInput<'a> {
     pub truths: &'a [Truth],
     /// The controller's final map.
     pub final_map: &'a MapSnapshot,
-    /// Radar range [m] (`sensors.radar.range_m`).
-    pub radar_range_m: f64,
-    /// Radar field of view [rad].
-    pub radar_fov_rad: f64,
-    /// Radar mounting distance ahead of the rear axle [m].
-    pub radar_mount_x_m: f64,
+    /// The enabled radars' geometry (front, rear, left, right).
+    pub radars: [Option<RadarMount>; ipc_types::NUM_RADARS],
 }
 
 impl<'a> EvalInput<'a> {
@@ -29,15 +25,21 @@ impl<'a> EvalInput<'a> {
         states: &'a [ControllerState],
         truths: &'a [Truth],
         final_map: &'a MapSnapshot,
-        radar: &config::sensors::RadarParams,
+        sensors: &config::SensorParams,
     ) -> Self {
+        let mount = |r: &config::sensors::RadarParams| {
+            r.enabled.then_some(RadarMount {
+                mount_x_m: r.mount_x_m,
+                mount_yaw_rad: r.mount_yaw_rad,
+                range_m: r.range_m,
+                half_fov_rad: 0.5 * r.fov_rad,
+            })
+        };
         Self {
             states,
             truths,
             final_map,
-            radar_range_m: radar.range_m,
-            radar_fov_rad: radar.fov_rad,
-            radar_mount_x_m: radar.mount_x_m,
+            radars: sensors.radars().map(mount),
         }
     }
 }
@@ -134,20 +136,12 @@ pub struct EstimatorEval {
 
 fn seen(t: &Truth, inp: &EvalInput, ox: f64, oy: f64, r: f64) -> bool {
     let tr = &t.truck;
-    let rx = tr.x + inp.radar_mount_x_m * tr.psi.cos();
-    let ry = tr.y + inp.radar_mount_x_m * tr.psi.sin();
-    let (dx, dy) = (ox - rx, oy - ry);
     // The plant's own visibility rule (any part of the circle in the beam); the radar does not
     // report an obstacle it is inside.
-    dx.hypot(dy) > r
-        && ipc_types::geometry::circle_in_view(
-            dx,
-            dy,
-            r,
-            tr.psi,
-            inp.radar_range_m,
-            0.5 * inp.radar_fov_rad,
-        )
+    inp.radars.iter().flatten().any(|m| {
+        let (rx, ry) = m.position(tr.x, tr.y, tr.psi);
+        (ox - rx).hypot(oy - ry) > r && m.sees(tr.x, tr.y, tr.psi, ox, oy, r)
+    })
 }
 
 /// Scores a run.
@@ -422,9 +416,17 @@ mod tests {
             states: &states,
             truths: &truths,
             final_map: &map,
-            radar_range_m: 80.0,
-            radar_fov_rad: core::f64::consts::FRAC_PI_2,
-            radar_mount_x_m: 4.6,
+            radars: [
+                Some(RadarMount {
+                    mount_x_m: 4.6,
+                    mount_yaw_rad: 0.0,
+                    range_m: 80.0,
+                    half_fov_rad: core::f64::consts::FRAC_PI_4,
+                }),
+                None,
+                None,
+                None,
+            ],
         };
         let e = evaluate(&inp);
         assert!((e.position_rmse_m - 0.5).abs() < 1e-12);

@@ -34,8 +34,8 @@ use config::estimator::EstimatorParams;
 use config::SensorParams;
 use ipc_types::geometry::LocalFrame;
 use ipc_types::{
-    ControllerState, EgoEstimate, MapSnapshot, Pose, SensorFrame, TrackList, MAX_IMU_PER_FRAME,
-    MAX_RADAR_DETECTIONS, MAX_WHEEL_PER_FRAME,
+    ControllerState, EgoEstimate, MapSnapshot, Pose, RadarScan, SensorFrame, TrackList,
+    MAX_IMU_PER_FRAME, MAX_RADAR_DETECTIONS, MAX_WHEEL_PER_FRAME, NUM_RADARS,
 };
 
 use ekf::{EgoEkf, EkfInitError, UpdateOutcome};
@@ -47,7 +47,7 @@ use tracker::{Tracker, TrackerInitError};
 /// [s].
 pub const GPS_STALE_S: f64 = 1.0;
 /// Samples one frame can carry (IMU + wheel + GPS + radar).
-const MAX_EVENTS: usize = MAX_IMU_PER_FRAME + MAX_WHEEL_PER_FRAME + 2;
+const MAX_EVENTS: usize = MAX_IMU_PER_FRAME + MAX_WHEEL_PER_FRAME + 1 + NUM_RADARS;
 
 /// Everything the estimator is built from (read once at start-up).
 #[derive(Debug, Clone, PartialEq)]
@@ -172,7 +172,8 @@ enum Kind {
     Imu(u8),
     Wheel(u8),
     Gps,
-    Radar,
+    /// Radar `i` (0 front, 1 rear, 2 left, 3 right).
+    Radar(u8),
 }
 
 /// The combined estimator of Figure 4.2.
@@ -181,7 +182,8 @@ pub struct Estimator {
     ekf: EgoEkf,
     map: MapBuilder,
     tracker: Tracker,
-    radar: RadarModel,
+    /// Every enabled radar, in the order of [`SensorFrame::radar_scan`].
+    radars: [Option<RadarModel>; NUM_RADARS],
     frame: LocalFrame,
     rr_moving_mps: f64,
     /// [`TrackerParams::standing_to_map_s`](config::estimator::TrackerParams).
@@ -239,16 +241,24 @@ impl Estimator {
         )
         .map_err(InitError::Map)?;
         let tracker = Tracker::new(&p.tracker).map_err(InitError::Tracker)?;
-        let radar = RadarModel::from_sensors(&setup.sensors);
-        if !(radar.mount_x_m.is_finite() && radar.range_m.is_finite() && radar.fov_rad.is_finite())
-        {
-            return Err(InitError::Radar);
+        let radars = setup
+            .sensors
+            .radars()
+            .map(|r| r.enabled.then(|| RadarModel::from_params(r)));
+        for r in radars.iter().flatten() {
+            if !(r.mount_x_m.is_finite()
+                && r.mount_yaw_rad.is_finite()
+                && r.range_m.is_finite()
+                && r.fov_rad.is_finite())
+            {
+                return Err(InitError::Radar);
+            }
         }
         Ok(Self {
             ekf,
             map,
             tracker,
-            radar,
+            radars,
             frame: setup.frame,
             rr_moving_mps: p.map.range_rate_moving_mps,
             standing_to_map_s: p.tracker.standing_to_map_s,
@@ -312,9 +322,12 @@ impl Estimator {
                 self.non_finite += 1;
             }
         }
-        if frame.radar.valid {
-            self.events[n] = (frame.radar.t_ns, Kind::Radar);
-            n += 1;
+        for i in 0..NUM_RADARS {
+            let scan = frame.radar_scan(i);
+            if scan.valid && self.radars[i].is_some() {
+                self.events[n] = (scan.t_ns, Kind::Radar(i as u8));
+                n += 1;
+            }
         }
         for i in 1..n {
             let mut j = i;
@@ -342,7 +355,11 @@ impl Estimator {
                         self.non_finite += 1;
                     }
                 }
-                Kind::Radar => self.radar_scan(frame, t),
+                Kind::Radar(i) => {
+                    if let Some(model) = self.radars[i as usize] {
+                        self.radar_scan(frame.radar_scan(i as usize), model, t);
+                    }
+                }
             }
         }
         self.ekf.predict_to(frame.header.sim_time_ns);
@@ -365,10 +382,9 @@ impl Estimator {
         }
     }
 
-    fn radar_scan(&mut self, frame: &SensorFrame, t_ns: u64) {
-        self.radar_overflow = self
-            .radar_overflow
-            .saturating_add(frame.radar.overflow.min(1));
+    /// One scan of one radar (`model` is that radar's geometry and noise).
+    fn radar_scan(&mut self, scan: &RadarScan, model: RadarModel, t_ns: u64) {
+        self.radar_overflow = self.radar_overflow.saturating_add(scan.overflow.min(1));
         if !self.ekf.is_initialised() {
             return;
         }
@@ -421,15 +437,15 @@ impl Estimator {
         let ty = ego.y - (sd * od.x + cd * od.y);
         self.tracker.set_frame(dpsi, tx, ty);
         self.tracker.begin_scan(t_s);
-        let dets = frame.radar.detections();
+        let dets = scan.detections();
         for ((slot, oslot), d) in self
             .dets
             .iter_mut()
             .zip(self.odets.iter_mut())
             .zip(dets.iter())
         {
-            *slot = radar::to_global(&ego, &self.radar, d, t_s, self.rr_moving_mps);
-            *oslot = radar::to_global(&ego_o, &self.radar, d, t_s, self.rr_moving_mps);
+            *slot = radar::to_global(&ego, &model, d, t_s, self.rr_moving_mps);
+            *oslot = radar::to_global(&ego_o, &model, d, t_s, self.rr_moving_mps);
             if slot.is_none() || oslot.is_none() {
                 *slot = None;
                 self.non_finite += 1;
@@ -464,7 +480,7 @@ impl Estimator {
             f.vy = -sd * vx + cd * vy;
             self.tracker.spawn(&f);
         }
-        self.tracker.end_scan(t_s, &ego_o, &self.radar);
+        self.tracker.end_scan(t_s, &ego_o, &model);
         // A track that stands still after `standing_to_map_s` is a static object the motion
         // test sent to the tracker by mistake: the planner must see it, so it goes to the map.
         while let Some(st) =

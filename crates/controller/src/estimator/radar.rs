@@ -12,6 +12,7 @@
 //! `ṙ_static = −u(ψ+φ)·v_r = −(v cos φ + ω m sin φ)`, `v_r` the radar's velocity; a detection
 //! whose measured range rate differs from it by more than a threshold is moving.
 
+use config::sensors::RadarParams;
 use config::SensorParams;
 use ipc_types::RadarDetection;
 use nalgebra::{Matrix2, Matrix3, Vector2};
@@ -40,6 +41,8 @@ pub struct EgoAtScan {
 pub struct RadarModel {
     /// Mounting distance ahead of the rear axle [m].
     pub mount_x_m: f64,
+    /// Boresight relative to the heading [rad] (0 front, π rear).
+    pub mount_yaw_rad: f64,
     /// Largest range [m].
     pub range_m: f64,
     /// Full field of view [rad].
@@ -55,11 +58,16 @@ pub struct RadarModel {
 }
 
 impl RadarModel {
-    /// From the sensor parameters (σ floored so covariances stay invertible).
+    /// The front radar of the sensor parameters (σ floored so covariances stay invertible).
     pub fn from_sensors(s: &SensorParams) -> Self {
-        let r = &s.radar;
+        Self::from_params(&s.radar)
+    }
+
+    /// One radar's model (σ floored so covariances stay invertible).
+    pub fn from_params(r: &RadarParams) -> Self {
         Self {
             mount_x_m: r.mount_x_m,
+            mount_yaw_rad: r.mount_yaw_rad,
             range_m: r.range_m,
             fov_rad: r.fov_rad,
             range_var: r.range_std_m.max(1e-3).powi(2),
@@ -72,17 +80,17 @@ impl RadarModel {
     /// True when the global point `(px, py)` with clearance `radius` lies inside the radar's
     /// range and field of view from `ego` (used to decide whether a missing detection counts).
     pub fn sees(&self, ego: &EgoAtScan, px: f64, py: f64, radius: f64) -> bool {
-        let (s, c) = ego.psi.sin_cos();
-        let rx = ego.x + self.mount_x_m * c;
-        let ry = ego.y + self.mount_x_m * s;
-        ipc_types::geometry::circle_in_view(
-            px - rx,
-            py - ry,
-            radius,
-            ego.psi,
-            self.range_m,
-            0.5 * self.fov_rad,
-        )
+        self.mount().sees(ego.x, ego.y, ego.psi, px, py, radius)
+    }
+
+    /// The mounting geometry.
+    pub fn mount(&self) -> ipc_types::geometry::RadarMount {
+        ipc_types::geometry::RadarMount {
+            mount_x_m: self.mount_x_m,
+            mount_yaw_rad: self.mount_yaw_rad,
+            range_m: self.range_m,
+            half_fov_rad: 0.5 * self.fov_rad,
+        }
     }
 }
 
@@ -241,6 +249,7 @@ mod tests {
             speed_var: 0.0,
         };
         let radar = RadarModel {
+            mount_yaw_rad: 0.0,
             mount_x_m: 4.0,
             range_m: 80.0,
             fov_rad: 1.5,

@@ -61,4 +61,19 @@ range_std_m = 0.0
 bearing_std_rad = 0.0
 range_rate_std_mps = 0.0
 radius_std_m = 0.0
+[sensors.rear_radar]
+range_std_m = 0.0
+bearing_std_rad = 0.0
+range_rate_std_mps = 0.0
+radius_std_m = 0.0
+[sensors.left_radar]
+range_std_m = 0.0
+bearing_std_rad = 0.0
+range_rate_std_mps = 0.0
+radius_std_m = 0.0
+[sensors.right_radar]
+range_std_m = 0.0
+bearing_std_rad = 0.0
+range_rate_std_mps = 0.0
+radius_std_m = 0.0
 "#;
