@@ -193,6 +193,11 @@ pub struct SupervisorParams {
     pub max_horizon_s: f64,
     /// Unconfirmed static candidates with at least this many detections count as obstacles.
     pub candidate_min_hits: u32,
+    /// Speed of an evasion: a standing truck that a track will run into where it stands is
+    /// driven straight forward or back at this speed, when that line is clear [m/s] (0: never).
+    pub evade_speed_mps: f64,
+    /// How far ahead a standing truck looks for a track that will run into it [s].
+    pub evade_look_s: f64,
 }
 
 /// The controller process.
@@ -318,6 +323,13 @@ impl ControllerParams {
             1,
             1000,
         );
+        iss.range(
+            &f("supervisor.evade_speed_mps"),
+            sv.evade_speed_mps,
+            0.0,
+            3.0,
+        );
+        iss.range(&f("supervisor.evade_look_s"), sv.evade_look_s, 0.5, 12.0);
         self.estimator.validate(iss, &f("estimator"));
         self.mpc.validate(iss, &f("mpc"));
     }

@@ -24,6 +24,17 @@
 //! is clear again, else it keeps holding (and the controller's `Stuck` re-plan asks for a path
 //! from where the truck stands).
 //!
+//! **Evasion.** A stop does not help a truck that a track will run into where it stands (a
+//! crosser whose line passes through the standing truck). A standing truck looks
+//! `evade_look_s` ahead for such a track; when one is predicted, the supervisor checks two
+//! straight lines, forward and back along the heading, each driven from standstill at
+//! [`EVADE_ACCEL_MPS2`] up to `evade_speed_mps` over the look-ahead and then stopped at the
+//! comfort deceleration, against every known obstacle (tracks at their predicted place), and
+//! drives the clear one with the larger clearance to the tracks (vRef ±`evade_speed_mps`,
+//! curvature 0, mode [`ActuationMode::SupervisorEvade`]). It evades until the pose where the
+//! truck would stop is no longer threatened, then stops as above; when no line is clear it
+//! stands (counted in `evasion_blocked_ticks`).
+//!
 //! # Memory allocation
 //! None after [`Supervisor::new`]: the trajectory and the nearby obstacles live in fixed-size
 //! arrays ([`MAX_SAMPLES`] samples, [`MAX_NEAR`] obstacles: more are counted in
@@ -47,6 +58,10 @@ pub const MAX_SAMPLES: usize = 241;
 pub const MAX_NEAR: usize = 32;
 /// Speed under which the truck counts as standing [m/s].
 pub const STANDING_MPS: f64 = 0.1;
+/// Acceleration an evasion is checked with (the cruise controller's PI loop from standstill is
+/// slower than the powertrain's 1.5 m/s²; tracks are checked against this nominal motion, static
+/// obstacles along the whole line to where it would stop) [m/s²].
+pub const EVADE_ACCEL_MPS2: f64 = 0.6;
 
 /// One checked sample: pose, time and arc length along the trajectory.
 #[derive(Debug, Clone, Copy, Default)]
@@ -152,6 +167,8 @@ pub struct Supervisor {
     /// The stop being held (`None`: not intervening).
     holding: SupervisorReason,
     hold_decel: f64,
+    /// Direction of the evasion being driven (+1 forward, −1 back, 0 none).
+    evading: f64,
     state: SupervisorState,
     near_overflow: u64,
 }
@@ -180,6 +197,7 @@ impl Supervisor {
             near: HVec::new(),
             holding: SupervisorReason::None,
             hold_decel: 0.0,
+            evading: 0.0,
             state: SupervisorState {
                 time_to_hit_s: f64::INFINITY,
                 min_predicted_clearance_m: f64::INFINITY,
@@ -232,10 +250,26 @@ impl Supervisor {
         let horizon = (self.lag_s + v_plan / self.p.comfort_decel_mps2 + self.p.horizon_extra_s)
             .min(self.p.max_horizon_s);
         self.build_trajectory(inp, cmd, horizon);
-        self.collect_near(inp, candidates);
-        let hit = self.first_hit();
-
         let standing = v0 < STANDING_MPS;
+        let may_evade =
+            self.p.enabled && self.p.evade_speed_mps > 0.0 && (standing || self.evading != 0.0);
+        let (look, reach) = if may_evade {
+            let ve = self.p.evade_speed_mps;
+            (
+                self.p.evade_look_s,
+                ve * self.p.evade_look_s + ve * ve / (2.0 * self.p.comfort_decel_mps2) + 1.0,
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        self.collect_near(inp, candidates, look, reach);
+        let hit = self.first_hit();
+        if may_evade {
+            if let Some(r) = self.evade(inp, cmd) {
+                return r;
+            }
+        }
+
         if self.holding != SupervisorReason::None && standing && hit.is_none() {
             // Stopped, and the controller's trajectory is clear again: release.
             self.holding = SupervisorReason::None;
@@ -384,15 +418,18 @@ impl Supervisor {
         self.n_samples = n;
     }
 
-    /// The obstacles that the trajectory can reach within the horizon.
+    /// The obstacles that the trajectory can reach within the horizon (and, for an evasion,
+    /// those within `reach_min` of the truck, tracks moving for `look_min` seconds).
     fn collect_near(
         &mut self,
         inp: &SupervisorInput<'_>,
         candidates: impl FnOnce(&mut dyn FnMut(f64, f64, f64)),
+        look_min: f64,
+        reach_min: f64,
     ) {
         self.near.clear();
-        let travel = self.samples[self.n_samples - 1].s;
-        let horizon = self.samples[self.n_samples - 1].t;
+        let travel = self.samples[self.n_samples - 1].s.max(reach_min);
+        let horizon = self.samples[self.n_samples - 1].t.max(look_min);
         let (x0, y0) = (inp.x, inp.y);
         let reach = travel + self.reach_pad;
         let mut overflow = false;
@@ -477,6 +514,178 @@ impl Supervisor {
         if overflow {
             self.near_overflow += 1;
         }
+    }
+
+    /// Evasion (see the module doc): `Some` when it commands one this tick.
+    fn evade(
+        &mut self,
+        inp: &SupervisorInput<'_>,
+        cmd: &mut Actuation,
+    ) -> Option<SupervisorReason> {
+        if !self.near.iter().any(|o| o.kind == SupervisorReason::Moving) {
+            if self.evading != 0.0 {
+                self.stop_evading();
+            }
+            return None;
+        }
+        let v_signed = inp.speed;
+        let Some(t_threat) = self.threatened(inp, v_signed) else {
+            if self.evading != 0.0 {
+                self.stop_evading();
+            }
+            return None;
+        };
+        let dirs: &[f64] = if self.evading != 0.0 {
+            if self.evading > 0.0 {
+                &[1.0]
+            } else {
+                &[-1.0]
+            }
+        } else {
+            &[-1.0, 1.0]
+        };
+        let mut best: Option<(f64, f64)> = None;
+        let mut later: Option<(f64, f64)> = None;
+        for &dir in dirs {
+            match self.line_clear(inp, dir, v_signed) {
+                Ok(c) => {
+                    if best.is_none_or(|(_, b)| c > b) {
+                        best = Some((dir, c));
+                    }
+                }
+                Err(t_hit) => {
+                    if later.is_none_or(|(_, t)| t_hit > t) {
+                        later = Some((dir, t_hit));
+                    }
+                }
+            }
+        }
+        // No clear line: an evasion already under way goes on while it meets the track later
+        // than stopping where the truck would stand does (the lesser harm).
+        if best.is_none() && self.evading != 0.0 {
+            if let Some((dir, t_hit)) = later {
+                if t_hit > t_threat + 0.5 {
+                    best = Some((dir, f64::NEG_INFINITY));
+                }
+            }
+        }
+        let Some((dir, _)) = best else {
+            self.state.evasion_blocked_ticks += 1;
+            if self.evading != 0.0 {
+                self.stop_evading();
+            }
+            return None;
+        };
+        if self.evading == 0.0 {
+            self.state.evasions += 1;
+            self.state.interventions += 1;
+            self.state.by_reason[SupervisorReason::Moving.index()] += 1;
+        }
+        self.evading = dir;
+        self.holding = SupervisorReason::None;
+        cmd.vref_mps = dir * self.p.evade_speed_mps;
+        cmd.brake_demand_mps2 = 0.0;
+        cmd.curvature_demand_1pm = 0.0;
+        cmd.mode = ActuationMode::SupervisorEvade;
+        self.state.active = SupervisorReason::Moving;
+        Some(SupervisorReason::Moving)
+    }
+
+    /// Ends an evasion with a held comfort stop (released once standing and clear).
+    fn stop_evading(&mut self) {
+        self.evading = 0.0;
+        self.holding = SupervisorReason::Moving;
+        self.hold_decel = self.p.comfort_decel_mps2.min(self.max_decel);
+    }
+
+    /// The time at which a track will run into the truck where it would stand (at its pose now,
+    /// or, moving at `v_signed`, where a comfort stop along the heading ends); `None` when none
+    /// does within the look-ahead.
+    fn threatened(&self, inp: &SupervisorInput<'_>, v_signed: f64) -> Option<f64> {
+        let a = self.p.comfort_decel_mps2.min(self.max_decel);
+        let v = v_signed.abs();
+        let d_stop = v * self.lag_s + v * v / (2.0 * a);
+        let (sn, cs) = inp.heading.sin_cos();
+        let d = d_stop * v_signed.signum();
+        let pose = Sample::new(0.0, 0.0, inp.x + d * cs, inp.y + d * sn, inp.heading);
+        let steps = (self.p.evade_look_s / SAMPLE_S).ceil() as usize;
+        (0..=steps).map(|k| k as f64 * SAMPLE_S).find(|&t| {
+            self.near
+                .iter()
+                .filter(|o| o.kind == SupervisorReason::Moving)
+                .any(|o| Self::is_hit(self.clearance(&pose, t, o), o.c0))
+        })
+    }
+
+    /// Distance along an evasion `t` seconds in, from `v0` (in the evasion's direction, ≥ 0):
+    /// the command lag, then [`EVADE_ACCEL_MPS2`] up to the evasion speed.
+    fn evade_s(&self, t: f64, v0: f64) -> f64 {
+        let ve = self.p.evade_speed_mps.max(v0);
+        let tl = (t - self.lag_s).max(0.0);
+        let t_acc = (ve - v0) / EVADE_ACCEL_MPS2;
+        let s_lag = v0 * t.min(self.lag_s);
+        if tl <= t_acc {
+            s_lag + v0 * tl + 0.5 * EVADE_ACCEL_MPS2 * tl * tl
+        } else {
+            s_lag + v0 * t_acc + 0.5 * EVADE_ACCEL_MPS2 * t_acc * t_acc + ve * (tl - t_acc)
+        }
+    }
+
+    /// The smallest margin-reduced clearance to the tracks along the straight evasion in
+    /// direction `dir` (+1 forward, −1 back), or `None` when it hits anything: tracks at their
+    /// predicted place along the nominal motion, static obstacles and candidates anywhere on the
+    /// line up to where a comfort stop at the end of the look-ahead would end. `Err` holds the
+    /// time of the first hit (0 for a static one beyond the look-ahead: never the lesser harm).
+    fn line_clear(&self, inp: &SupervisorInput<'_>, dir: f64, v_signed: f64) -> Result<f64, f64> {
+        let v0 = if v_signed * dir > 0.0 {
+            v_signed.abs()
+        } else {
+            0.0
+        };
+        let (sn, cs) = inp.heading.sin_cos();
+        let at = |s: f64| {
+            let d = dir * s;
+            Sample::new(0.0, s, inp.x + d * cs, inp.y + d * sn, inp.heading)
+        };
+        let look = self.p.evade_look_s;
+        let steps = (look / SAMPLE_S).ceil() as usize;
+        let mut min_c = f64::INFINITY;
+        for k in 0..=steps {
+            let t = k as f64 * SAMPLE_S;
+            let pose = at(self.evade_s(t, v0));
+            for o in &self.near {
+                let c = self.clearance(&pose, t, o);
+                if Self::is_hit(c, o.c0) {
+                    return Err(if o.kind == SupervisorReason::Moving {
+                        t
+                    } else {
+                        0.0
+                    });
+                }
+                if o.kind == SupervisorReason::Moving {
+                    min_c = min_c.min(c);
+                }
+            }
+        }
+        // The static line on to where the stop after the look-ahead ends.
+        let ve = self.p.evade_speed_mps;
+        let s_look = self.evade_s(look, v0);
+        let s_end = s_look + ve * self.lag_s + ve * ve / (2.0 * self.p.comfort_decel_mps2);
+        let mut s = s_look;
+        while s <= s_end + 0.25 {
+            let pose = at(s);
+            for o in self
+                .near
+                .iter()
+                .filter(|o| o.kind != SupervisorReason::Moving)
+            {
+                if Self::is_hit(self.clearance(&pose, 0.0, o), o.c0) {
+                    return Err(0.0);
+                }
+            }
+            s += 0.25;
+        }
+        Ok(min_c)
     }
 
     /// Clearance of sample `k`'s footprint (at time `t` for tracks) to obstacle `o`, minus the

@@ -599,10 +599,11 @@ pub const fn mode_code(mode: ActuationMode) -> u8 {
         ActuationMode::Holding => 3,
         ActuationMode::SupervisorStop => 4,
         ActuationMode::NoPath => 5,
+        ActuationMode::SupervisorEvade => 6,
     }
 }
 
-/// [`ActuationMode`] of a wire code, `None` for 6..=15.
+/// [`ActuationMode`] of a wire code, `None` for 7..=15.
 pub const fn mode_from_code(code: u8) -> Option<ActuationMode> {
     match code {
         0 => Some(ActuationMode::Normal),
@@ -611,6 +612,7 @@ pub const fn mode_from_code(code: u8) -> Option<ActuationMode> {
         3 => Some(ActuationMode::Holding),
         4 => Some(ActuationMode::SupervisorStop),
         5 => Some(ActuationMode::NoPath),
+        6 => Some(ActuationMode::SupervisorEvade),
         _ => None,
     }
 }

@@ -276,6 +276,10 @@ pub enum ActuationMode {
     /// The planner found no path, asked again `replan.no_path_retries` times: the truck holds
     /// still and the controller gives up (the plant ends the run with outcome `no_path`).
     NoPath = 5,
+    /// The safety supervisor drives the standing truck straight forward or back, out of the way
+    /// of a track predicted to run into it where it stands, along a line checked clear of
+    /// everything known.
+    SupervisorEvade = 6,
 }
 
 /// The three commands of the low-level planner (4.3): reference speed, brake demand, curvature
@@ -633,6 +637,11 @@ pub struct SupervisorState {
     pub min_predicted_clearance_m: f64,
     /// Deceleration of the commanded stop this tick (0 without one) [m/s²].
     pub stop_decel_mps2: f64,
+    /// Evasions so far (a standing truck driven out of a track's way; each counted once).
+    pub evasions: u32,
+    /// Ticks so far on which a standing truck was threatened by a track and no evasion was
+    /// clear (it stood, braked).
+    pub evasion_blocked_ticks: u32,
 }
 
 /// Outcome of a run (`report.json`).

@@ -153,6 +153,7 @@ fn commands() -> Vec<Actuation> {
         ActuationMode::Holding,
         ActuationMode::SupervisorStop,
         ActuationMode::NoPath,
+        ActuationMode::SupervisorEvade,
     ];
     for i in 0..=200 {
         let s = i as f64 / 200.0;

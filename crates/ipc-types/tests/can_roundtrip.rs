@@ -66,6 +66,7 @@ fn every_signal_round_trips_over_its_whole_range_within_half_a_step() {
         ActuationMode::Holding,
         ActuationMode::SupervisorStop,
         ActuationMode::NoPath,
+        ActuationMode::SupervisorEvade,
     ];
     let (hv, hb, hc) = (
         0.5 * SIG_VREF.factor,

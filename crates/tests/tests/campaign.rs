@@ -278,9 +278,10 @@ fn a_small_campaign_writes_the_contract_and_two_merged_shards_equal_it() {
 }
 
 /// The issue's CI campaign: 30 fields from fixed seeds, 15 static and 15 with moving obstacles,
-/// MPC: 0 collisions and 30 goals.
+/// MPC: 0 collisions and 30 goals. (Session 8: 3 of 30 failed, gen_1500_0005 no_path,
+/// gen_2500_0002 and gen_2500_0013 collisions; all 30 pass since session 9's rear and side
+/// radars.) About 70 s on two cores.
 #[test]
-#[ignore = "issue 15: 3 of the 30 fields still fail (session 8: gen_1500_0005 no_path, gen_2500_0002 and gen_2500_0013 collisions); passes once the remaining failure classes are fixed"]
 fn ci_campaign_of_30_fields_reaches_every_goal_without_a_collision() {
     let base = out_dir("ci-campaign");
     let mut failed = Vec::new();

@@ -25,6 +25,10 @@ struct Run {
     interventions: u32,
     first_reason: SupervisorReason,
     modes_stop: u32,
+    /// Ticks commanded as an evasion.
+    modes_evade: u32,
+    /// The true position at the end.
+    final_x: f64,
 }
 
 /// Closes the loop: the truck model of plant-sim (1 ms RK4 steps), a controller that commands
@@ -52,8 +56,12 @@ fn drive_straight_at(
         interventions: 0,
         first_reason: SupervisorReason::None,
         modes_stop: 0,
+        modes_evade: 0,
+        final_x: 0.0,
     };
     let ticks = (secs * 50.0) as usize;
+    // The tracks at t = 0 (the truth moves them on from there).
+    let start = tracks;
     let mut now = *tracks;
     for k in 0..ticks {
         let t = k as f64 * 0.02;
@@ -81,9 +89,17 @@ fn drive_straight_at(
         };
         let r = sup.step(&inp, |_| {}, &mut cmd);
         if r != SupervisorReason::None {
-            run.modes_stop += 1;
-            assert_eq!(cmd.mode, ActuationMode::SupervisorStop);
-            assert_eq!(cmd.vref_mps, 0.0);
+            if cmd.mode == ActuationMode::SupervisorEvade {
+                run.modes_evade += 1;
+                assert!(
+                    s.v.abs() < 0.1 || run.modes_evade > 1,
+                    "evades from standstill"
+                );
+            } else {
+                run.modes_stop += 1;
+                assert_eq!(cmd.mode, ActuationMode::SupervisorStop);
+                assert_eq!(cmd.vref_mps, 0.0);
+            }
             if run.first_reason == SupervisorReason::None {
                 run.first_reason = r;
             }
@@ -102,7 +118,7 @@ fn drive_straight_at(
                     .min_clearance
                     .min(fp.circle_clearance(s.x, s.y, s.psi, o.x, o.y, o.radius));
             }
-            for tr in tracks.tracks() {
+            for tr in start.tracks() {
                 let (ox, oy) = (
                     tr.x + tr.speed * tr.heading.cos() * tt,
                     tr.y + tr.speed * tr.heading.sin() * tt,
@@ -114,8 +130,83 @@ fn drive_straight_at(
         }
     }
     run.final_speed = s.v;
+    run.final_x = s.x;
     run.interventions = sup.state().interventions;
     run
+}
+
+/// A 1 m crosser from the left at 2 m/s whose line passes 1 m behind the standing truck's front
+/// bumper (4.6 m ahead of the rear axle): it will run into the truck where it stands in about
+/// 5 s.
+fn crosser_into_the_standing_truck() -> TrackList {
+    let mut tracks = TrackList::default();
+    tracks.tracks[0] = Track {
+        x: 3.6,
+        y: 12.0,
+        heading: -std::f64::consts::FRAC_PI_2,
+        speed: 2.0,
+        turn_rate: 0.0,
+        radius: 1.0,
+        age_s: 2.0,
+        id: 1,
+        model: MotionModel::ConstantVelocity,
+    };
+    tracks.count = 1;
+    tracks
+}
+
+#[test]
+fn a_standing_truck_a_crosser_would_run_into_backs_out_of_its_way() {
+    let p = params();
+    let run = drive_straight_at(
+        &p,
+        &MapSnapshot::default(),
+        &crosser_into_the_standing_truck(),
+        0.0,
+        10.0,
+    );
+    assert!(run.modes_evade > 0, "no evasion");
+    assert!(run.final_x < -1.0, "backed out: x {:.2} m", run.final_x);
+    assert!(
+        run.final_speed.abs() < 0.1,
+        "stopped again: {}",
+        run.final_speed
+    );
+    assert!(
+        run.min_clearance > 0.0,
+        "clearance {:.3} m",
+        run.min_clearance
+    );
+    // The same truck with an obstacle right behind it: no clear line back, and forward runs
+    // into the crosser; it stands (and is hit: not at fault, nothing better was possible).
+    let map = tests::map_of(&[(-3.0, 0.0, 1.5)]);
+    let run = drive_straight_at(&p, &map, &crosser_into_the_standing_truck(), 0.0, 10.0);
+    assert_eq!(run.modes_evade, 0);
+    assert!(
+        run.min_clearance < 0.0,
+        "clearance {:.3}",
+        run.min_clearance
+    );
+}
+
+#[test]
+fn without_evasion_the_crosser_runs_into_the_standing_truck() {
+    // The test above is not passing by accident.
+    let mut p = params();
+    p.controller.supervisor.evade_speed_mps = 0.0;
+    let run = drive_straight_at(
+        &p,
+        &MapSnapshot::default(),
+        &crosser_into_the_standing_truck(),
+        0.0,
+        10.0,
+    );
+    assert_eq!(run.modes_evade, 0);
+    assert!(
+        run.min_clearance < 0.0,
+        "clearance {:.3}",
+        run.min_clearance
+    );
 }
 
 #[test]

@@ -338,6 +338,10 @@ pub struct ControllerReport {
     pub supervisor_reasons: SupervisorReasons,
     /// Ticks the supervisor's stop overrode the controller's command.
     pub supervisor_active_ticks: u64,
+    /// Of the interventions, evasions: a standing truck driven out of a track's way.
+    pub supervisor_evasions: u32,
+    /// Ticks a standing truck was threatened by a track and no evasion line was clear.
+    pub supervisor_evasion_blocked_ticks: u32,
     /// Ticks that predicted a hit while the supervisor was disabled (`supervisor.enabled =
     /// false`: counted, not acted on).
     pub supervisor_predicted_while_disabled: u32,
@@ -716,6 +720,8 @@ pub fn build_report(
                 moving: sup.map_or(0, |s| s.by_reason[SupervisorReason::Moving.index()]),
             },
             supervisor_active_ticks: rec.supervisor_active_ticks,
+            supervisor_evasions: sup.map_or(0, |s| s.evasions),
+            supervisor_evasion_blocked_ticks: sup.map_or(0, |s| s.evasion_blocked_ticks),
             supervisor_predicted_while_disabled: sup.map_or(0, |s| s.predicted_while_disabled),
             supervisor_us: Percentiles::of_ns(&rec.supervisor_ns),
         },
@@ -832,8 +838,13 @@ pub fn summary(r: &Report) -> String {
     let sr = &c.supervisor_reasons;
     let _ = writeln!(
         s,
-        "  safety supervisor: {} interventions (static {}, candidate {}, moving {}), {} ticks stopping",
-        c.supervisor_interventions, sr.static_obstacle, sr.candidate, sr.moving, c.supervisor_active_ticks
+        "  safety supervisor: {} interventions (static {}, candidate {}, moving {}; {} evasions), {} ticks overriding",
+        c.supervisor_interventions,
+        sr.static_obstacle,
+        sr.candidate,
+        sr.moving,
+        c.supervisor_evasions,
+        c.supervisor_active_ticks
     );
     let _ = write!(
         s,
