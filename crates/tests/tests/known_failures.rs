@@ -4,7 +4,7 @@
 use tests::*;
 
 #[test]
-#[ignore = "issue 15: known failures found in session 9 (a walking-pace crosser mapped as static, a wide slow crosser followed off the road); passes once each class is fixed"]
+#[ignore = "issue 15: known failures found in session 9 (a 0.3 m/s walker walks into the standing truck; a wide slow crosser followed off the road); passes once each class is fixed"]
 fn known_failure_fields_reach_the_goal_without_collision() {
     let dir = repo().join("config/scenarios/known_failures");
     let files = scenario_files(&dir);

@@ -64,6 +64,14 @@ const MOTION_CHI2: f64 = 13.82;
 pub const CO_OBSERVED_MIN_SCANS: usize = 2;
 /// Association times a mapped obstacle remembers (compared with a candidate's).
 const ENTRY_HISTORY: usize = CANDIDATE_HISTORY;
+/// A mapped obstacle's motion fit is tested once it holds this many detections...
+const ENTRY_MOTION_MIN_DETECTIONS: u32 = 20;
+/// ...over at least this long [s] (a 0.3 m/s walker moves 0.6 m: several σ of the fit)...
+const ENTRY_MOTION_MIN_S: f64 = 2.0;
+/// ...and it leaves the map when its velocity is significant (χ², 2 dof) and above this
+/// [m/s]. Below `static_speed_max_mps` on purpose: the candidate's short fit let a 0.3–0.5 m/s
+/// walker in as static; the longer fit in the tracker's smooth frame resolves it.
+const ENTRY_MOTION_MIN_SPEED_MPS: f64 = 0.2;
 
 /// Information-weighted running average of centre detections: `Λ = Σ C_i⁻¹`, `η = Σ C_i⁻¹ z_i`,
 /// mean `Λ⁻¹ η`. Each detection counts with its own covariance, so the precise range
@@ -349,6 +357,14 @@ struct Entry {
     // candidate detected in the same scans is another object.
     seen: [f64; ENTRY_HISTORY],
     seen_head: usize,
+    // Constant-velocity least squares over the detections absorbed since the obstacle was
+    // mapped, in the tracker's (odometry) frame, with their count, the first one's time and the
+    // last one's global centre: an obstacle that walks on after it was mapped as static (a
+    // walking-pace crosser, whose range rate is that of a static object) shows in it.
+    motion: VelocityLs,
+    motion_n: u32,
+    motion_first_t: f64,
+    last_det: (f64, f64, f64),
     // Published.
     published: MapObstacle,
 }
@@ -406,6 +422,45 @@ impl Entry {
         self.refresh();
         self.saw(t);
     }
+    /// Adds one detection (global `g`, tracker-frame `g_track`) to the motion fit.
+    fn observe_motion(&mut self, g: &GlobalDetection, g_track: &GlobalDetection) {
+        if self.motion_n == 0 {
+            self.motion = VelocityLs {
+                t0: g_track.t_s,
+                ..Default::default()
+            };
+            self.motion_first_t = g.t_s;
+        }
+        self.motion.add(g_track);
+        self.motion_n += 1;
+        self.last_det = (g.t_s, g.x, g.y);
+    }
+    /// The motion fit as a tracker hand-over, when the obstacle has been seen long enough and
+    /// moves: its velocity significant (χ², 2 dof) and faster than `v_static`.
+    fn walked_away(&self, v_static: f64) -> Option<CandidateFit> {
+        let (t, x, y) = self.last_det;
+        if self.motion_n < ENTRY_MOTION_MIN_DETECTIONS
+            || t - self.motion_first_t < ENTRY_MOTION_MIN_S
+        {
+            return None;
+        }
+        let (th, p) = self.motion.at(t)?;
+        let fit = CandidateFit {
+            t_s: t,
+            x,
+            y,
+            vx: th[2],
+            vy: th[3],
+            pos_var: 0.5 * (p[(0, 0)] + p[(1, 1)]),
+            vel_var: 0.5 * (p[(2, 2)] + p[(3, 3)]),
+            radius: self.r,
+            n: self.motion_n,
+            first_t_s: self.motion_first_t,
+            ls: Some((th, p)),
+        };
+        let (significant, speed) = motion_test(&fit, fit.ls.as_ref());
+        (significant && speed > v_static).then_some(fit)
+    }
     /// Merges a duplicate observed as `info` (`n` detections, mean radius `radius`): the
     /// centre and radius estimates pool both, and the mapped circle grows (`cover`) until it
     /// contains both the circle it was and the duplicate's, so a merge never uncovers
@@ -442,6 +497,8 @@ pub struct MapCounters {
     pub map_overflow: u32,
     /// Standing tracks the tracker handed back ([`MapBuilder::enter_standing`]).
     pub from_tracker: u32,
+    /// Mapped obstacles whose motion fit showed them moving, handed to the tracker.
+    pub unmapped_moving: u32,
 }
 
 /// The map generator.
@@ -675,6 +732,16 @@ impl MapBuilder {
         self.republish_if_moved(i);
     }
 
+    /// [`Self::absorb`], and the detection in the tracker's frame (`g_track`) goes into the
+    /// obstacle's motion fit, which [`Self::end_scan`] checks.
+    pub fn absorb_with(&mut self, i: usize, g: &GlobalDetection, g_track: &GlobalDetection) {
+        if i >= self.count {
+            return;
+        }
+        self.entries[i].observe_motion(g, g_track);
+        self.absorb(i, g);
+    }
+
     fn republish_if_moved(&mut self, i: usize) {
         let e = &mut self.entries[i];
         let (x, y) = e.centre();
@@ -829,6 +896,23 @@ impl MapBuilder {
                 }
             }
         }
+        // Mapped obstacles that walk away: out of the map, into the tracker (a new version).
+        let mut i = 0;
+        while i < self.count {
+            let fit = self.entries[i].walked_away(ENTRY_MOTION_MIN_SPEED_MPS);
+            match fit {
+                Some(f) if handed < to_tracker.len() => {
+                    to_tracker[handed] = f;
+                    handed += 1;
+                    self.entries.copy_within(i + 1..self.count, i);
+                    self.count -= 1;
+                    self.counters.to_tracker += 1;
+                    self.counters.unmapped_moving += 1;
+                    self.bump_version();
+                }
+                _ => i += 1,
+            }
+        }
         handed
     }
 
@@ -913,6 +997,63 @@ mod tests {
             None => m.add_to_candidates(g),
         }
         m.end_scan(g.t_s, &mut buf)
+    }
+
+    /// [`scan`] with the motion fit fed (the tracker frame equal to the global one): the
+    /// number handed to the tracker.
+    fn scan_with_motion(m: &mut MapBuilder, g: &GlobalDetection) -> usize {
+        let mut buf = [CandidateFit::default(); 4];
+        match m.gate(g) {
+            Some((i, _)) => m.absorb_with(i, g, g),
+            None => m.add_to_candidates(g),
+        }
+        m.end_scan(g.t_s, &mut buf)
+    }
+
+    /// Deterministic ±`a` jitter, different per scan and axis.
+    fn jitter(k: usize, a: f64) -> (f64, f64) {
+        let u = ((k * 7919) % 1000) as f64 / 1000.0 - 0.5;
+        let w = ((k * 104_729) % 1000) as f64 / 1000.0 - 0.5;
+        (2.0 * a * u, 2.0 * a * w)
+    }
+
+    #[test]
+    fn a_mapped_obstacle_that_walks_away_goes_to_the_tracker_and_a_static_one_stays() {
+        // Static for 3 s (mapped), then walking at 0.3 m/s across: out of the map and handed
+        // to the tracker within a few seconds (a walking-pace crosser's range rate is that of
+        // a static object, so only the position fit can tell).
+        let mut m = builder();
+        let mut snap = MapSnapshot::default();
+        let mut handed_at = None;
+        for k in 0..300 {
+            let t = k as f64 * 0.05;
+            let y = 5.0 + if t > 3.0 { 0.3 * (t - 3.0) } else { 0.0 };
+            let (jx, jy) = jitter(k, 0.1);
+            let n = scan_with_motion(&mut m, &det(t, 10.0 + jx, y + jy, 1.0));
+            if t < 3.0 {
+                m.snapshot(&mut snap);
+                assert_eq!(n, 0, "handed while standing, t {t}");
+            }
+            if n > 0 && handed_at.is_none() {
+                handed_at = Some(t);
+            }
+        }
+        let t = handed_at.expect("never handed to the tracker");
+        assert!(t < 3.0 + 4.0, "handed at {t} s");
+        assert!(m.counters().unmapped_moving >= 1);
+        // Standing still for 15 s with the same jitter: mapped, never handed.
+        let mut m = builder();
+        for k in 0..300 {
+            let t = k as f64 * 0.05;
+            let (jx, jy) = jitter(k, 0.1);
+            assert_eq!(
+                scan_with_motion(&mut m, &det(t, 10.0 + jx, 5.0 + jy, 1.0)),
+                0
+            );
+        }
+        m.snapshot(&mut snap);
+        assert_eq!(snap.count, 1);
+        assert_eq!(m.counters().unmapped_moving, 0);
     }
 
     #[test]

@@ -463,7 +463,7 @@ impl Estimator {
             match (tr, mp) {
                 (Some((ti, td)), Some((_, md))) if td < md => self.tracker.update(ti, &go),
                 (Some((ti, _)), None) => self.tracker.update(ti, &go),
-                (_, Some((mi, _))) => self.map.absorb(mi, &g),
+                (_, Some((mi, _))) => self.map.absorb_with(mi, &g, &go),
                 (None, None) => self.map.add_to_candidates_with(&g, &go),
             }
         }
