@@ -84,13 +84,18 @@ fn rear_and_side_radars_cover_what_the_front_radar_does_not() {
          [[static_obstacle]]\nx = 2.05\ny = -16.0\nradius = 1.0\n",
         common::NO_NOISE
     );
+    // The radars scan a quarter period (12.5 ms) apart: the first 50 ms hold one scan of each.
     let l = common::scenario(&text);
-    let f = &frames(&l, 0)[0];
-    assert!(f.radar.valid);
-    assert_eq!(f.radar.count, 0, "the front radar sees none of them");
+    let fs = frames(&l, 3);
+    let first = |i: usize| fs.iter().map(|f| *f.radar_scan(i)).find(|s| s.valid);
+    let front = first(0).expect("a front scan");
+    assert_eq!(front.t_ns, 0);
+    assert_eq!(front.count, 0, "the front radar sees none of them");
     for (i, bearing) in [(1, PI), (2, 0.5 * PI), (3, -0.5 * PI)] {
-        let scan = f.radar_scan(i);
-        assert!(scan.valid, "radar {i}");
+        let Some(scan) = first(i) else {
+            panic!("radar {i}: no scan in the first 60 ms");
+        };
+        assert_eq!(scan.t_ns, i as u64 * 12_500_000, "radar {i}: scan time");
         let d = scan.detections();
         assert_eq!(d.len(), 1, "radar {i}: {d:?}");
         assert!((d[0].range_m - 15.0).abs() < 1e-9, "radar {i}: {d:?}");
@@ -112,9 +117,13 @@ fn rear_and_side_radars_cover_what_the_front_radar_does_not() {
             "[sensors.left_radar]\nenabled = false\n",
         );
     let l = common::scenario(&off);
-    let f = &frames(&l, 0)[0];
-    assert!(!f.radar_scan(1).valid && !f.radar_scan(2).valid);
-    assert_eq!(f.radar_scan(3).count, 1);
+    let fs = frames(&l, 3);
+    assert!(fs
+        .iter()
+        .all(|f| !f.radar_scan(1).valid && !f.radar_scan(2).valid));
+    let right: Vec<_> = fs.iter().filter(|f| f.radar_scan(3).valid).collect();
+    assert_eq!(right.len(), 1);
+    assert_eq!(right[0].radar_scan(3).count, 1);
 }
 
 #[test]
