@@ -74,6 +74,70 @@ pub fn report(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).expect("report.json is JSON")
 }
 
+/// The value at `path` of a report (`&["controller", "ticks"]`), or a panic naming the path.
+fn at<'a>(r: &'a serde_json::Value, path: &[&str]) -> &'a serde_json::Value {
+    let mut v = r;
+    for k in path {
+        v = v
+            .get(*k)
+            .unwrap_or_else(|| panic!("{}: {path:?} missing from the report", r["scenario"]));
+    }
+    v
+}
+
+/// A measured number of a report: missing, `null` (serde_json's NaN and ±inf) or not a number
+/// is a failure, never a default (issue 20).
+pub fn num(r: &serde_json::Value, path: &[&str]) -> f64 {
+    let v = at(r, path);
+    v.as_f64()
+        .filter(|x| x.is_finite())
+        .unwrap_or_else(|| panic!("{}: {path:?} = {v}: not a finite number", r["scenario"]))
+}
+
+/// A count of a report (a whole number); missing or anything else is a failure.
+pub fn count(r: &serde_json::Value, path: &[&str]) -> u64 {
+    let v = at(r, path);
+    v.as_u64()
+        .unwrap_or_else(|| panic!("{}: {path:?} = {v}: not a count", r["scenario"]))
+}
+
+/// A minimum clearance of a report (`min_clearance_m`, `min_clearance_static_m`,
+/// `min_clearance_moving_m`): `None` when the report writes `null`, which it may only when
+/// `present` is false (the scenario has no obstacle of that kind); with obstacles it must be a
+/// finite number, and the key must exist either way.
+pub fn clearance(r: &serde_json::Value, key: &str, present: bool) -> Option<f64> {
+    let v = at(r, &[key]);
+    match (present, v) {
+        (false, serde_json::Value::Null) => None,
+        (false, _) => panic!(
+            "{}: {key} = {v} although the scenario has no such obstacle",
+            r["scenario"]
+        ),
+        (true, _) => Some(num(r, &[key])),
+    }
+}
+
+/// The controller process's own allocation count (`controller.allocations_after_init`, from its
+/// counting global allocator) is exactly its iceoryx2 loans (`allocations_iceoryx2_loans`, the
+/// samples it published), and both were counted: a run publishes at least two samples a tick,
+/// so a 0 means the count was lost, not that nothing allocated. `allocations_other`, which the
+/// launcher derives from the two, is not read.
+pub fn assert_controller_allocates_only_loans(r: &serde_json::Value) {
+    let own = count(r, &["controller", "allocations_after_init"]);
+    let loans = count(r, &["controller", "allocations_iceoryx2_loans"]);
+    let ticks = count(r, &["controller", "ticks"]);
+    assert!(
+        ticks > 100 && loans >= 2 * ticks,
+        "{}: {loans} iceoryx2 loans in {ticks} ticks",
+        r["scenario"]
+    );
+    assert_eq!(
+        own, loans,
+        "{}: the controller allocated {own} times after init, {loans} of them iceoryx2 loans",
+        r["scenario"]
+    );
+}
+
 /// `truck-sim run FILE --out DIR` (lockstep, 600 s watchdog); asserts that the run completed and
 /// returns its report.
 pub fn run_report(file: &Path, out: &Path) -> serde_json::Value {

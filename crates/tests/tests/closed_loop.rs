@@ -25,15 +25,15 @@ fn straight_scenario_reaches_the_goal_through_three_processes() {
     assert_eq!(r["outcome"], "goal_reached");
     let l = config::load_scenario(&scenario("straight")).unwrap();
     let tol = &l.params.controller.goal;
-    assert!(r["goal_error"]["position_m"].as_f64().unwrap() <= tol.position_m);
-    assert!(r["goal_error"]["heading_rad"].as_f64().unwrap() <= tol.heading_rad);
-    assert!(r["goal_error"]["speed_mps"].as_f64().unwrap() < tol.speed_mps);
-    assert_eq!(r["collisions"], 0);
-    assert!(r["controller"]["ticks"].as_u64().unwrap() > 100);
+    assert!(num(&r, &["goal_error", "position_m"]) <= tol.position_m);
+    assert!(num(&r, &["goal_error", "heading_rad"]) <= tol.heading_rad);
+    assert!(num(&r, &["goal_error", "speed_mps"]) < tol.speed_mps);
+    assert_eq!(count(&r, &["collisions"]), 0);
+    assert!(count(&r, &["controller", "ticks"]) > 100);
     // Every allocation after init is one of iceoryx2's per-loan Rcs (see README,
-    // "Allocations"); the controller connects all its ports during init.
-    let other = r["controller"]["allocations_other"].as_u64().unwrap();
-    assert_eq!(other, 0, "allocations outside iceoryx2 loans");
+    // "Allocations"); the controller connects all its ports during init. Read from the
+    // controller's own count, not from the launcher's derived `allocations_other`.
+    assert_controller_allocates_only_loans(&r);
     assert!(out.join("trajectory.svg").exists());
     for t in [
         "sensors",
