@@ -1,6 +1,7 @@
 //! Proves `LowLevelMpc::step` allocation-free: a counting global allocator around 10 000 warm
 //! ticks of a closed loop (test-only 7-state simulation) with 10 static and 3 moving obstacles,
-//! so obstacle rows, method selection (`auto`), fallbacks and stops are all exercised.
+//! so obstacle rows, method selection (`auto`), fallbacks and stops are all exercised; more than
+//! 90 % of the counted ticks must end `Solved`.
 #![allow(clippy::needless_range_loop)]
 
 mod mpc_common;
@@ -94,7 +95,7 @@ fn ten_thousand_warm_ticks_allocate_nothing() {
             time_s: t,
         };
         mpc.step(&input, &mut out);
-        if out.status == controller::mpc::MpcStatus::Solved {
+        if tick >= warm && out.status == controller::mpc::MpcStatus::Solved {
             solved += 1;
         }
         if out.methods[..out.method_count]
@@ -112,6 +113,12 @@ fn ten_thousand_warm_ticks_allocate_nothing() {
         "allocations in 10 000 ticks: {n}; solved {solved}, ticks with a method {with_methods}"
     );
     assert_eq!(n, 0);
+    // The count means something only if the QP path ran: most ticks end solved, not on the
+    // fallback or the stop (issue 20).
+    assert!(
+        solved > 9_000,
+        "the MPC solved {solved} of the 10 000 counted ticks"
+    );
     assert!(
         with_methods > 100,
         "moving-obstacle methods were not exercised"
