@@ -145,7 +145,7 @@ fn assert_contract(c: &serde_json::Value, runs: u64) {
     ] {
         assert!(c[k].is_u64(), "{k}: {c}");
     }
-    assert!(c["collisions_at_fault"].as_u64() <= c["collisions"].as_u64());
+    assert!(c["collisions_at_fault"].as_u64().unwrap() <= c["collisions"].as_u64().unwrap());
     for k in ["p1", "p50"] {
         assert!(c["min_clearance_m"][k].is_f64(), "min_clearance_m.{k}");
     }

@@ -60,6 +60,15 @@ fn run(name: &str, method: Option<&str>) -> serde_json::Value {
     run_with(name, method, None).0
 }
 
+/// Whether scenario `name` has static and moving obstacles.
+fn kinds(name: &str) -> (bool, bool) {
+    let s = config::load_scenario(&scenario(name)).unwrap().scenario;
+    (
+        !s.static_obstacles.is_empty(),
+        !s.moving_obstacles.is_empty(),
+    )
+}
+
 /// What is wrong with one run's report (empty when nothing is).
 fn problems(r: &serde_json::Value) -> Vec<String> {
     let mut p = Vec::new();
@@ -69,20 +78,23 @@ fn problems(r: &serde_json::Value) -> Vec<String> {
     if r["outcome"] != "goal_reached" {
         p.push(format!("outcome {}", r["outcome"]));
     }
-    if r["collisions"] != 0 {
+    if count(r, &["collisions"]) != 0 {
         p.push(format!("{} collisions", r["collisions"]));
     }
-    // `null` (no obstacle of that kind) is infinite clearance.
-    let clear = |k: &str| r[k].as_f64().unwrap_or(f64::INFINITY);
-    let (s, m) = (
-        clear("min_clearance_static_m"),
-        clear("min_clearance_moving_m"),
-    );
-    if s < STATIC_MARGIN_M {
-        p.push(format!("static clearance {s:.3} m < {STATIC_MARGIN_M}"));
+    // `null` only for a kind of obstacle the scenario does not have; missing or non-finite
+    // figures fail (`tests::clearance`).
+    let name = r["scenario"].as_str().expect("scenario name");
+    let (has_static, has_moving) = kinds(name);
+    assert!(has_moving, "{name}: a moving-obstacle scenario without one");
+    if let Some(s) = clearance(r, "min_clearance_static_m", has_static) {
+        if s < STATIC_MARGIN_M {
+            p.push(format!("static clearance {s:.3} m < {STATIC_MARGIN_M}"));
+        }
     }
-    if m < MOVING_MARGIN_M {
-        p.push(format!("moving clearance {m:.3} m < {MOVING_MARGIN_M}"));
+    if let Some(m) = clearance(r, "min_clearance_moving_m", has_moving) {
+        if m < MOVING_MARGIN_M {
+            p.push(format!("moving clearance {m:.3} m < {MOVING_MARGIN_M}"));
+        }
     }
     p
 }
@@ -105,14 +117,19 @@ fn moving_obstacle_scenarios_reach_the_goal_with_the_margin() {
         let r = run(name, None);
         println!("{name}: {}", summary(&r));
         let ticks = &r["controller"]["method_ticks"];
-        let engaged: Vec<u64> = (0..4).map(|i| ticks[i].as_u64().unwrap()).collect();
+        let engaged: Vec<u64> = (0..4)
+            .map(|i| {
+                ticks[i]
+                    .as_u64()
+                    .unwrap_or_else(|| panic!("{name}: method_ticks = {ticks}"))
+            })
+            .collect();
         let mut p = problems(&r);
         if engaged.iter().sum::<u64>() == 0 {
             p.push("no method engaged".into());
         }
         // A method engages only through a selection (4.3.6), which report.json times.
-        let c = &r["controller"];
-        if c["method_selection_ticks"].as_u64().unwrap_or(0) == 0 {
+        if count(&r, &["controller", "method_selection_ticks"]) == 0 {
             p.push("no method selection reported".into());
         }
         for k in [
@@ -122,9 +139,8 @@ fn moving_obstacle_scenarios_reach_the_goal_with_the_margin() {
             "qp_solve_us",
             "method_selection_us",
         ] {
-            if c[k]["p99"].as_f64().is_none() {
-                p.push(format!("controller.{k} missing"));
-            }
+            // Present and finite (a wall time: its value is not checked).
+            num(&r, &["controller", k, "p99"]);
         }
         if let Some(m) = method {
             if engaged[m - 1] == 0 {

@@ -30,7 +30,7 @@ fn run(name: &str) {
     assert_eq!(e["map_false"], 0, "{name}: {e}");
     // The path keeps most of the planner's margin (1.27 and 1.36 m at the scenario seed,
     // 0.95 m and more at seeds 1-5).
-    let c = r["min_clearance_static_m"].as_f64().unwrap();
+    let c = clearance(&r, "min_clearance_static_m", true).expect("static obstacles");
     assert!(c >= 0.5, "{name}: static clearance {c}");
 }
 
