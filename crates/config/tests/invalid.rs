@@ -78,19 +78,28 @@ fn all_problems_are_listed_at_once() {
     assert!(e.0.len() >= 2, "{e}");
 }
 
-#[test]
-fn every_shipped_scenario_is_valid() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenarios");
-    let files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
+/// The `*.toml` files of `dir`.
+fn scenario_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .map(|f| f.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
         .collect();
-    // Every file of the folder is loaded (the count is the folder's, so that a scenario that
-    // stopped loading cannot hide behind the others).
-    for p in &files {
-        config::load_scenario(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    files.sort();
+    files
+}
+
+#[test]
+fn every_shipped_scenario_is_valid() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenarios");
+    // The 21 shipped scenarios and the 3 known failures (README, "Scenarios and parameters";
+    // known_failures/README.md), each loaded. Exact counts: a file that stops being found, or
+    // a new one, changes them (update them when a scenario is added or moved).
+    for (sub, n) in [("", 21), ("known_failures", 3)] {
+        let files = scenario_files(&dir.join(sub));
+        for p in &files {
+            config::load_scenario(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        }
+        assert_eq!(files.len(), n, "config/scenarios/{sub}: {files:#?}");
     }
-    let n = files.len();
-    assert!(n >= 18, "{n} scenarios");
 }

@@ -45,20 +45,20 @@ impl Run {
 }
 
 /// Drives `sim` for `duration_s` with `drive(t) -> (target speed, curvature)`; `hook` may
-/// tamper with each frame (faults) before the estimator sees it.
+/// tamper with each frame (faults) before the estimator sees it. The estimator runs the
+/// shipped parameters: no environment variable changes an acceptance test (issue 20).
 fn run(
-    mut sim: TruthSim,
+    sim: TruthSim,
     duration_s: f64,
     drive: impl Fn(f64) -> (f64, f64),
-    mut hook: impl FnMut(f64, &mut SensorFrame),
+    hook: impl FnMut(f64, &mut SensorFrame),
 ) -> Run {
-    let loaded = default_loaded();
-    let mut setup = EstimatorSetup::from_loaded(&loaded.params, &loaded.scenario);
-    setup.start.x = sim.truck.x;
-    setup.start.y = sim.truck.y;
-    setup.start.heading = sim.truck.psi;
-    setup.start.speed = sim.truck.v;
-    setup.frame = sim.frame;
+    run_tuned(sim, duration_s, drive, hook, |_| {})
+}
+
+/// The tracker's noise densities from `DIAG_CV_ACCEL`, `DIAG_CT_TURN`, `DIAG_CT_ACCEL` and
+/// `DIAG_CV_HEADING`, for the ignored diagnostics only.
+fn diag_tracker_overrides(setup: &mut EstimatorSetup) {
     let envf = |k: &str| std::env::var(k).ok().map(|v| v.parse::<f64>().unwrap());
     if let Some(v) = envf("DIAG_CV_ACCEL") {
         setup.params.tracker.cv_accel_psd = v;
@@ -72,6 +72,24 @@ fn run(
     if let Some(v) = envf("DIAG_CV_HEADING") {
         setup.params.tracker.cv_heading_psd = v;
     }
+}
+
+/// [`run`] with the estimator's set-up changed by `tune` first.
+fn run_tuned(
+    mut sim: TruthSim,
+    duration_s: f64,
+    drive: impl Fn(f64) -> (f64, f64),
+    mut hook: impl FnMut(f64, &mut SensorFrame),
+    tune: impl FnOnce(&mut EstimatorSetup),
+) -> Run {
+    let loaded = default_loaded();
+    let mut setup = EstimatorSetup::from_loaded(&loaded.params, &loaded.scenario);
+    setup.start.x = sim.truck.x;
+    setup.start.y = sim.truck.y;
+    setup.start.heading = sim.truck.psi;
+    setup.start.speed = sim.truck.v;
+    setup.frame = sim.frame;
+    tune(&mut setup);
     let mut est = Estimator::new(&setup).expect("estimator builds");
     let mut out = EstimatorOutput::default();
     let n = (duration_s * 1e9 / PERIOD_NS as f64) as usize;
@@ -136,15 +154,18 @@ fn run(
     r
 }
 
-/// Seeds of a test: `defaults`, or `ESTIMATOR_SEEDS=a..b` for a local sweep.
+/// Seeds of a test: `defaults`, or `ESTIMATOR_SEEDS=a..b` for a local sweep (never empty: an
+/// empty range would pass every test vacuously).
 fn seeds(defaults: &[u64]) -> Vec<u64> {
-    match std::env::var("ESTIMATOR_SEEDS") {
+    let v: Vec<u64> = match std::env::var("ESTIMATOR_SEEDS") {
         Ok(s) => {
             let (a, b) = s.split_once("..").expect("ESTIMATOR_SEEDS=a..b");
             (a.parse().unwrap()..b.parse().unwrap()).collect()
         }
         Err(_) => defaults.to_vec(),
-    }
+    };
+    assert!(!v.is_empty(), "ESTIMATOR_SEEDS selects no seed");
+    v
 }
 
 /// The seed of a single-seed test: `default`, or `ESTIMATOR_SEED=n` for a local sweep.
@@ -407,14 +428,23 @@ fn coordinated_turn_obstacle_recognised_as_turning() {
     let mut s = sim(one_seed(9), SimTruck::default());
     s.obstacles = vec![cv_obstacle()];
     let r = run(s, 12.0, straight(3.0), |_, _| {});
+    let mut checked = 0;
     for o in &r.outputs {
         for t in o.tracks.tracks().iter().filter(|t| t.age_s > 3.0) {
+            checked += 1;
             assert!(
                 t.model != MotionModel::CoordinatedTurn || t.turn_rate.abs() < 0.05,
                 "{t:?}"
             );
         }
     }
+    // The straight mover must be tracked for the check to mean anything (issue 20): ticks
+    // from 3 s of observation on, as many as for the turning one.
+    println!("CV: checked {checked}");
+    assert!(
+        checked > 100,
+        "the straight mover was tracked on {checked} ticks"
+    );
 }
 
 #[test]
@@ -736,7 +766,7 @@ fn deterministic_and_clone_equivalent() {
 /// Diagnostic (local): per seed, the constant-speed obstacle's errors at 2, 2.5 and 3 s of
 /// observation and where the largest 4 s prediction error occurs.
 #[test]
-#[ignore]
+#[ignore = "diagnostic (local): prints the constant-speed obstacle's error profile; DIAG_* variables tune it"]
 fn cv_error_profile() {
     let mut worst = (0.0f64, 0.0f64);
     let mut acc = [[0.0f64; 3]; 3];
@@ -775,7 +805,13 @@ fn cv_error_profile() {
                 radius: 1.0,
             };
         }
-        let r = run(s, dur, move |t| (vt, swerve * (0.6 * t).sin()), |_, _| {});
+        let r = run_tuned(
+            s,
+            dur,
+            move |t| (vt, swerve * (0.6 * t).sin()),
+            |_, _| {},
+            diag_tracker_overrides,
+        );
         let mut rows = Vec::new();
         let mut maxp = (0.0f64, 0.0f64, 0.0f64);
         for (k, o) in r.outputs.iter().enumerate() {
@@ -878,7 +914,7 @@ fn speed_heading_max(r: &Run) -> (f64, f64) {
 /// 25 m beside the road) seen from a truck driving straight: ticks from 2 s of observation
 /// on that are not reported as turning.
 #[test]
-#[ignore]
+#[ignore = "diagnostic (local): prints how the circling obstacle is classified; DIAG_* variables tune it"]
 fn ct_profile() {
     let v: f64 = std::env::var("DIAG_TRUCK_V").map_or(5.0, |s| s.parse().unwrap());
     for seed in seeds(&[7]) {
@@ -895,7 +931,7 @@ fn ct_profile() {
         if cv {
             s.obstacles = vec![cv_obstacle()];
         }
-        let r = run(s, 30.0, straight(v), |_, _| {});
+        let r = run_tuned(s, 30.0, straight(v), |_, _| {}, diag_tracker_overrides);
         let mut scored = 0;
         let mut turning = 0;
         let mut lines = Vec::new();

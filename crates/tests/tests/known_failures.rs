@@ -8,13 +8,14 @@ use tests::*;
 fn known_failure_fields_reach_the_goal_without_collision() {
     let dir = repo().join("config/scenarios/known_failures");
     let files = scenario_files(&dir);
-    assert!(!files.is_empty());
+    // One field per failure class of the README's report campaigns.
+    assert_eq!(files.len(), 3, "{files:#?}");
     let mut bad = Vec::new();
     for f in &files {
         let name = f.file_stem().unwrap().to_str().unwrap().to_string();
         let out = out_dir(&format!("known-{name}"));
         let r = run_report(f, &out);
-        if r["outcome"] != "goal_reached" || r["collisions"] != 0 {
+        if r["outcome"] != "goal_reached" || count(&r, &["collisions"]) != 0 {
             bad.push(format!(
                 "{name}: {} ({} collisions)",
                 r["outcome"], r["collisions"]

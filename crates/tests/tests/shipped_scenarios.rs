@@ -5,20 +5,16 @@
 //! never intervenes (a healthy run needs no last line of defence). Missing fields fail.
 use tests::*;
 
-fn num(r: &serde_json::Value, path: &[&str]) -> f64 {
-    let mut v = r;
-    for k in path {
-        v = &v[*k];
-    }
-    v.as_f64()
-        .unwrap_or_else(|| panic!("{}: {path:?} missing or not a number", r["scenario"]))
-}
+/// The `*.toml` files of `config/scenarios/` (README, "Scenarios and parameters").
+const SHIPPED_SCENARIOS: usize = 21;
 
 #[test]
 fn every_shipped_scenario_ends_as_intended_without_collision_or_supervisor_stop() {
     let dir = repo().join("config/scenarios");
     let files = scenario_files(&dir);
-    assert!(files.len() >= 21, "{} scenarios", files.len());
+    // Exactly the shipped set: a scenario that stops loading, or a new one, changes the count
+    // (update it when a scenario is added or moves up from known_failures/).
+    assert_eq!(files.len(), SHIPPED_SCENARIOS, "{files:#?}");
     let mut problems = Vec::new();
     for f in &files {
         let name = f.file_stem().unwrap().to_str().unwrap().to_string();

@@ -1017,24 +1017,56 @@ pub fn dubins(a: (f64, f64, f64), b: (f64, f64, f64), r: f64, dir: f64) -> Optio
 mod tests {
     use super::*;
 
+    /// The end of `segs` driven from `a` in 1 mm steps of the kinematics (x' = dir cos ψ,
+    /// y' = dir sin ψ, ψ' = dir κ, midpoint rule), independent of [`arc`] and of the check
+    /// inside [`dubins`].
+    fn drive(a: (f64, f64, f64), segs: &[Segment]) -> (f64, f64, f64) {
+        let (mut x, mut y, mut psi) = a;
+        for sg in segs {
+            let n = (sg.length / 1e-3).ceil().max(1.0) as usize;
+            let ds = sg.dir * sg.length / n as f64;
+            for _ in 0..n {
+                let mid = psi + 0.5 * sg.kappa * ds;
+                x += ds * mid.cos();
+                y += ds * mid.sin();
+                psi += sg.kappa * ds;
+            }
+        }
+        (x, y, psi)
+    }
+
     #[test]
     fn dubins_finds_paths_for_many_poses_and_they_end_at_the_goal() {
-        let mut found = 0;
-        let mut total = 0;
+        let r = 6.0;
         for i in 0..12 {
             for j in 0..12 {
                 for dir in [1.0, -1.0] {
-                    total += 1;
                     let a = (0.0, 0.0, i as f64 * 0.5);
                     let b = (10.0 + j as f64, -5.0 + j as f64, j as f64 * 0.55);
-                    if dubins(a, b, 6.0, dir).is_some() {
-                        found += 1;
+                    // A Dubins path exists between any two poses: every query must succeed.
+                    let segs = dubins(a, b, r, dir)
+                        .unwrap_or_else(|| panic!("no path from {a:?} to {b:?}, dir {dir}"));
+                    for sg in &segs {
+                        assert_eq!(sg.dir, dir, "{segs:?}");
+                        assert!(sg.length >= 0.0 && sg.length.is_finite(), "{segs:?}");
+                        assert!(sg.kappa.abs() <= 1.0 / r + 1e-12, "{segs:?}");
                     }
+                    let len: f64 = segs.iter().map(|q| q.length).sum();
+                    let chord = (b.0 - a.0).hypot(b.1 - a.1);
+                    assert!(
+                        len >= chord - 1e-9,
+                        "{len} m shorter than the chord {chord} m"
+                    );
+                    let e = drive(a, &segs);
+                    let pos = (e.0 - b.0).hypot(e.1 - b.1);
+                    let head = ipc_types::geometry::wrap_angle(e.2 - b.2).abs();
+                    assert!(
+                        pos < 1e-4 && head < 1e-6,
+                        "{a:?} -> {b:?} dir {dir}: ends at {e:?}, {pos} m and {head} rad off"
+                    );
                 }
             }
         }
-        // A Dubins path exists between any two poses: every query must succeed.
-        assert_eq!(found, total);
     }
 
     #[test]
