@@ -80,7 +80,7 @@ fn cases() -> Vec<Case> {
     let many = (0..65)
         .map(|i| format!("[[static_obstacle]]\nx = {}\ny = 15.0\nradius = 0.5\n", i as f64))
         .collect::<String>();
-    vec![
+    let mut v = vec![
         // One range, sign or finiteness rule per parameter, in the order of the sources.
         p("vehicle", "mass_kg = 499.0", "vehicle.mass_kg", "499", "a number from 500 to 100000"),
         p("vehicle", "wheelbase_m = 0.0", "vehicle.wheelbase_m", "0", "a number from 1 to 10"),
@@ -115,14 +115,6 @@ fn cases() -> Vec<Case> {
         p("sensors.imu", "rate_hz = -0.9", "sensors.imu.rate_hz", "-0.9", "a number from 0.1 to 1000"),
         p("sensors.imu", "yaw_rate_std_radps = -1.0", "sensors.imu.yaw_rate_std_radps", "-1", "a number of at least 0"),
         p("sensors.imu", "accel_std_mps2 = -1.0", "sensors.imu.accel_std_mps2", "-1", "a number of at least 0"),
-        p("sensors.radar", "rate_hz = -0.9", "sensors.radar.rate_hz", "-0.9", "a number from 0.1 to 1000"),
-        p("sensors.radar", "range_m = 0.0", "sensors.radar.range_m", "0", "a number from 1 to 500"),
-        p("sensors.radar", "fov_rad = -0.99", "sensors.radar.fov_rad", "-0.99", "a number from 0.01 to 6.283185307179586"),
-        p("sensors.radar", "mount_x_m = inf", "sensors.radar.mount_x_m", "inf", "a finite number"),
-        p("sensors.radar", "range_std_m = -1.0", "sensors.radar.range_std_m", "-1", "a number of at least 0"),
-        p("sensors.radar", "bearing_std_rad = -1.0", "sensors.radar.bearing_std_rad", "-1", "a number of at least 0"),
-        p("sensors.radar", "range_rate_std_mps = -1.0", "sensors.radar.range_rate_std_mps", "-1", "a number of at least 0"),
-        p("sensors.radar", "radius_std_m = -1.0", "sensors.radar.radius_std_m", "-1", "a number of at least 0"),
         p("sensors.faults", "gps_dropout_start_s = inf", "sensors.faults.gps_dropout_start_s", "inf", "a finite number"),
         p("sensors.faults", "gps_dropout_duration_s = -1.0", "sensors.faults.gps_dropout_duration_s", "-1", "a number of at least 0"),
         p("sensors.faults", "gps_jump_at_s = inf", "sensors.faults.gps_jump_at_s", "inf", "a finite number"),
@@ -153,6 +145,8 @@ fn cases() -> Vec<Case> {
         p("controller.supervisor", "horizon_extra_s = -1.0", "controller.supervisor.horizon_extra_s", "-1", "a number from 0 to 5"),
         p("controller.supervisor", "max_horizon_s = -0.5", "controller.supervisor.max_horizon_s", "-0.5", "a number from 0.5 to 12"),
         p("controller.supervisor", "candidate_min_hits = 0", "controller.supervisor.candidate_min_hits", "0", "a whole number from 1 to 1000"),
+        p("controller.supervisor", "evade_speed_mps = -1.0", "controller.supervisor.evade_speed_mps", "-1", "a number from 0 to 3"),
+        p("controller.supervisor", "evade_look_s = -0.5", "controller.supervisor.evade_look_s", "-0.5", "a number from 0.5 to 12"),
         p("controller.mpc", "sample_time_s = -0.995", "controller.mpc.sample_time_s", "-0.995", "a number from 0.005 to 1"),
         p("controller.mpc", "max_iterations = 0", "controller.mpc.max_iterations", "0", "a whole number from 1 to 10000"),
         p("controller.mpc", "footprint_circles = 0", "controller.mpc.footprint_circles", "0", "a whole number from 1 to 4"),
@@ -276,7 +270,6 @@ fn cases() -> Vec<Case> {
         // other field set.
         p("vehicle", "length_m = 3.0\nrear_overhang_m = 3.5", "vehicle.rear_overhang_m", "3.5", "a number from 0 to 3"),
         p("vehicle", "max_brake_demand_mps2 = 1.0\necu_stop_brake_mps2 = 1.2", "vehicle.ecu_stop_brake_mps2", "1.2", "a number from 0 to 1"),
-        p("sensors", "radar.capacity = 33", "sensors.radar.capacity", "33", "a whole number from 1 to 32"),
         p("controller.supervisor", "comfort_decel_mps2 = 5.0\nemergency_decel_mps2 = 4.0", "controller.supervisor.emergency_decel_mps2", "4", "a number from 5 to 10"),
         p("controller", "rate_hz = 30.0", "controller.rate_hz", "30", "a rate whose period is a whole number of nanoseconds (e.g. 25, 50, 100)"),
         p("controller.mpc", "horizon_steps = 1\nblocks = [1]", "controller.mpc.horizon_steps", "1", "a whole number from 2 to 60"),
@@ -326,8 +319,31 @@ fn cases() -> Vec<Case> {
         s(mover_set("radius = 1.0", "radius = -1.0"), &[("moving_obstacle[0].radius", "-1", "a number greater than 0")]),
         s(mover("turn_rate = 2.5"), &[("moving_obstacle[0].turn_rate", "2.5", "a number from -2 to 2")]),
         s(mover("start_time_s = -3.0"), &[("moving_obstacle[0].start_time_s", "-3", "a number of at least 0")]),
-    ]
+    ];
+    // The rules of each of the four radars (`RadarParams::validate`).
+    for r in RADARS {
+        let t = format!("sensors.{r}");
+        let f = |n: &str| format!("sensors.{r}.{n}");
+        v.extend([
+            p(&t, "rate_hz = -0.9", &f("rate_hz"), "-0.9", "a number from 0.1 to 1000"),
+            p(&t, "offset_s = -1.0", &f("offset_s"), "-1", "a number from 0 to 0.05"),
+            p(&t, "rate_hz = 40.0\noffset_s = 0.03", &f("offset_s"), "0.03", "a number from 0 to 0.025"),
+            p(&t, "range_m = 0.0", &f("range_m"), "0", "a number from 1 to 500"),
+            p(&t, "fov_rad = -0.99", &f("fov_rad"), "-0.99", "a number from 0.01 to 6.283185307179586"),
+            p(&t, "mount_x_m = inf", &f("mount_x_m"), "inf", "a finite number"),
+            p(&t, "mount_yaw_rad = 7.0", &f("mount_yaw_rad"), "7", "a number from -6.283185307179586 to 6.283185307179586"),
+            p(&t, "range_std_m = -1.0", &f("range_std_m"), "-1", "a number of at least 0"),
+            p(&t, "bearing_std_rad = -1.0", &f("bearing_std_rad"), "-1", "a number of at least 0"),
+            p(&t, "range_rate_std_mps = -1.0", &f("range_rate_std_mps"), "-1", "a number of at least 0"),
+            p(&t, "radius_std_m = -1.0", &f("radius_std_m"), "-1", "a number of at least 0"),
+            p(&t, "capacity = 33", &f("capacity"), "33", "a whole number from 1 to 32"),
+        ]);
+    }
+    v
 }
+
+/// The radars of `[sensors]` (config/sensors.toml).
+const RADARS: [&str; 4] = ["radar", "rear_radar", "left_radar", "right_radar"];
 
 /// `(field, value, allowed)` of every problem loading `text` reports.
 fn problems(text: &str) -> Vec<(String, String, String)> {
@@ -394,31 +410,56 @@ fn literals(code: &str) -> Vec<(&str, &str)> {
         .collect()
 }
 
+/// The field names of the rules in one `validate` body: `f("name")` (not the prefix handed
+/// to a nested `validate`, not a format string) and `("name", self.…)` of a loop over fields.
+fn rule_fields(code: &str) -> Vec<&str> {
+    let pieces: Vec<&str> = code.split('"').collect();
+    literals(code)
+        .into_iter()
+        .enumerate()
+        .filter(|(k, (before, _))| {
+            let after = pieces.get(2 * k + 2).copied().unwrap_or("");
+            let nested = before.ends_with("validate(iss, &f(");
+            let format = before.ends_with("format!(");
+            let named =
+                before.ends_with("f(") || before.ends_with('(') && after.starts_with(", self.");
+            named && !nested && !format
+        })
+        .map(|(_, (_, lit))| lit)
+        .collect()
+}
+
 #[test]
 fn every_rule_in_the_sources_has_a_case() {
     // Rules per field, counted in the sources: `f("name")` and `("name", self.…)` in each
     // parameter table's `validate`, field-like literals in `validate_scenario`.
     let mut rules: BTreeMap<String, usize> = BTreeMap::new();
+    let mut add = |code: &str, prefix: &str| {
+        for name in rule_fields(code) {
+            *rules.entry(format!("{prefix}.{name}")).or_default() += 1;
+        }
+    };
     for (file, prefix) in [
         ("vehicle.rs", "vehicle"),
-        ("sensors.rs", "sensors"),
         ("controller.rs", "controller"),
         ("mpc.rs", "controller.mpc"),
         ("estimator.rs", "controller.estimator"),
         ("planner.rs", "planner"),
     ] {
-        let code = source(file, "fn validate(", "#[cfg(test)]");
-        let lits = literals(&code);
-        for (k, (before, lit)) in lits.iter().enumerate() {
-            let after = code.split('"').nth(2 * k + 2).unwrap_or("");
-            // Not the table prefix handed to a nested `validate`, nor a format string.
-            let nested = before.ends_with("validate(iss, &f(");
-            let name = before.ends_with("f(") && !before.ends_with("format!(")
-                || before.ends_with('(') && after.starts_with(", self.");
-            if name && !nested && !before.ends_with("format!(") {
-                *rules.entry(format!("{prefix}.{lit}")).or_default() += 1;
-            }
-        }
+        add(&source(file, "fn validate(", "#[cfg(test)]"), prefix);
+    }
+    // sensors.rs: `SensorParams::validate` and the radar's, once per radar it is called for.
+    let sensors = source("sensors.rs", "pub(crate) fn validate(", "#[cfg(test)]");
+    add(&sensors, "sensors");
+    let radar = source("sensors.rs", "fn validate(", "pub(crate) fn validate(");
+    let radars: Vec<&str> = literals(&sensors)
+        .into_iter()
+        .filter(|(before, _)| before.ends_with("validate(iss, &f("))
+        .map(|(_, r)| r)
+        .collect();
+    assert_eq!(radars, RADARS, "the radars sensors.rs validates");
+    for r in &radars {
+        add(&radar, &format!("sensors.{r}"));
     }
     let code = source("load.rs", "fn validate_scenario(", "let goal = goal_xy");
     for (_, lit) in literals(&code) {
