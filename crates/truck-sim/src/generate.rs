@@ -922,7 +922,13 @@ fn one_field(
         .map_err(|e| format!("generated {file} is not a valid scenario (a generator bug): {e}"))?;
     std::fs::write(dir.join(&file), &text)
         .map_err(|e| format!("cannot write {}: {e}", dir.join(&file).display()))?;
-    let (feasible, reason, len) = feas.check(&loaded);
+    let (mut feasible, mut reason, len) = feas.check(&loaded);
+    if feasible {
+        if let Some(r) = mover_reaches_the_start(&loaded) {
+            feasible = false;
+            reason = r;
+        }
+    }
     Ok(FieldLabel {
         file,
         name: f.name,
@@ -931,6 +937,33 @@ fn one_field(
         search_path_m: len,
         tags: f.tags,
     })
+}
+
+/// A moving obstacle whose motion reaches the truck's footprint at its start pose within this
+/// long makes a field infeasible: the truck stands still for its first ~1.2 s (position
+/// estimate), its tracks need about 1 s of detections, and no controller acts sooner [s].
+pub const START_REACTION_S: f64 = 2.0;
+
+/// The reason a field is infeasible because a moving obstacle runs into the standing truck at
+/// its start within [`START_REACTION_S`] (`None` when none does).
+fn mover_reaches_the_start(l: &config::Loaded) -> Option<String> {
+    let world = plant_sim::world::World::new(&l.scenario).ok()?;
+    let fp = l.params.vehicle.footprint();
+    let st = &l.scenario.start;
+    let steps = (START_REACTION_S / 0.01).round() as usize;
+    for (i, spec) in world.specs().iter().enumerate().filter(|(_, s)| s.moving) {
+        for k in 0..=steps {
+            let t = k as f64 * 0.01;
+            let o = spec.state_at(t);
+            if o.active && fp.circle_clearance(st.x, st.y, st.heading, o.x, o.y, o.radius) < 0.0 {
+                return Some(format!(
+                    "moving obstacle {i} runs into the truck standing at its start at t = {t:.2} s, \
+                     before it can react ({START_REACTION_S} s)"
+                ));
+            }
+        }
+    }
+    None
 }
 
 /// `truck-sim generate OUTDIR --count N --seed S [--moving] [--jobs J]`.
@@ -1086,6 +1119,29 @@ mod tests {
         let (ok, why, len) = feas.check(&ring);
         assert!(!ok && len.is_none());
         assert!(why.contains("no margin either"), "{why}");
+    }
+
+    #[test]
+    fn a_mover_that_runs_into_the_standing_start_at_once_makes_a_field_infeasible() {
+        let base = "name = \"m\"\nseed = 1\nduration_s = 10.0\n[map]\nx_min = 0.0\nx_max = 160.0\ny_min = -50.0\ny_max = 50.0\n[start]\nx = 10.0\ny = 0.0\nheading = 0.0\n[goal]\nx = 100.0\ny = 0.0\nheading = 0.0\n";
+        // A 1 m mover 4 m left of the truck's middle, crossing at 3 m/s: contact at 0.75 s (half width 1.25 m).
+        let mover = |start: f64| {
+            format!(
+                "[[moving_obstacle]]\nx = 12.0\ny = 4.5\nheading = -1.5708\nspeed = 3.0\nradius = 1.0\nmodel = \"constant_velocity\"\nturn_rate = 0.0\nstart_time_s = {start}\n"
+            )
+        };
+        let l = config::load_scenario_str(&format!("{base}{}", mover(0.0)), "m").unwrap();
+        let why = mover_reaches_the_start(&l).expect("infeasible");
+        assert!(
+            why.contains("moving obstacle 0") && why.contains("t = 0.75 s"),
+            "{why}"
+        );
+        // The same mover appearing 3 s later, after the truck could react: not this rule's.
+        let l = config::load_scenario_str(&format!("{base}{}", mover(3.0)), "m").unwrap();
+        assert_eq!(mover_reaches_the_start(&l), None);
+        // Nothing moving: never.
+        let l = config::load_scenario_str(base, "m").unwrap();
+        assert_eq!(mover_reaches_the_start(&l), None);
     }
 
     #[test]
