@@ -535,14 +535,11 @@ impl Supervisor {
             }
             return None;
         };
-        let dirs: &[f64] = if self.evading != 0.0 {
-            if self.evading > 0.0 {
-                &[1.0]
-            } else {
-                &[-1.0]
-            }
-        } else {
-            &[-1.0, 1.0]
+        // An evasion under way keeps its direction; a new one tries back, then forward.
+        let dirs: &[f64] = match self.evading {
+            d if d > 0.0 => &[1.0],
+            d if d < 0.0 => &[-1.0],
+            _ => &[-1.0, 1.0],
         };
         let mut best: Option<(f64, f64)> = None;
         let mut later: Option<(f64, f64)> = None;

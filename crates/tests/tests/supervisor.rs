@@ -135,16 +135,14 @@ fn drive_straight_at(
     run
 }
 
-/// A 1 m crosser from the left at 2 m/s whose line passes 1 m behind the standing truck's front
-/// bumper (4.6 m ahead of the rear axle): it will run into the truck where it stands in about
-/// 5 s.
-fn crosser_into_the_standing_truck() -> TrackList {
+/// One 1 m track at `(x, y)` heading south (−Y) at `speed`, constant velocity.
+fn crosser_from_the_left(x: f64, y: f64, speed: f64) -> TrackList {
     let mut tracks = TrackList::default();
     tracks.tracks[0] = Track {
-        x: 3.6,
-        y: 12.0,
+        x,
+        y,
         heading: -std::f64::consts::FRAC_PI_2,
-        speed: 2.0,
+        speed,
         turn_rate: 0.0,
         radius: 1.0,
         age_s: 2.0,
@@ -153,6 +151,13 @@ fn crosser_into_the_standing_truck() -> TrackList {
     };
     tracks.count = 1;
     tracks
+}
+
+/// A 1 m crosser from the left at 2 m/s whose line passes 1 m behind the standing truck's front
+/// bumper (4.6 m ahead of the rear axle): it will run into the truck where it stands in about
+/// 5 s.
+fn crosser_into_the_standing_truck() -> TrackList {
+    crosser_from_the_left(3.6, 12.0, 2.0)
 }
 
 #[test]
@@ -251,19 +256,7 @@ fn a_crosser_predicted_to_run_into_the_truck_stops_it_before_the_conflict() {
     let p = params();
     // A 1 m crosser coming from the left at 3 m/s, on a course to meet the truck's front
     // about 5 s from now.
-    let mut tracks = TrackList::default();
-    tracks.tracks[0] = Track {
-        x: 34.0,
-        y: 15.0,
-        heading: -std::f64::consts::FRAC_PI_2,
-        speed: 3.0,
-        turn_rate: 0.0,
-        radius: 1.0,
-        age_s: 2.0,
-        id: 1,
-        model: MotionModel::ConstantVelocity,
-    };
-    tracks.count = 1;
+    let tracks = crosser_from_the_left(34.0, 15.0, 3.0);
     let run = drive_straight_at(&p, &MapSnapshot::default(), &tracks, 6.0, 12.0);
     assert!(run.interventions >= 1);
     assert_eq!(run.first_reason, SupervisorReason::Moving);
