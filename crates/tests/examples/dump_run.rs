@@ -2,8 +2,10 @@
 //! `cargo run --release -p tests --example dump_run -- DIR [FROM_S] [TO_S] [EVERY]`.
 //! Per printed tick: the true pose and speed, the estimate, the command, the supervisor, the
 //! methods engaged, the tracks, and the true moving obstacles.
+//! `dump_run DIR paths [EVERY]` prints every planner answer instead: status, and every EVERY-th
+//! point of each new path (time, pose, speed, curvature).
 
-use ipc_types::{Actuation, ControllerState, SensorFrame, Truth, NUM_RADARS};
+use ipc_types::{Actuation, ControllerState, PathMsg, PathStatus, SensorFrame, Truth, NUM_RADARS};
 use std::path::Path;
 
 fn main() {
@@ -13,6 +15,35 @@ fn main() {
         std::process::exit(2);
     }
     let dir = Path::new(&a[1]).join("log");
+    if a.get(2).map(String::as_str) == Some("paths") {
+        let every: usize = a.get(3).and_then(|s| s.parse().ok()).unwrap_or(10).max(1);
+        let paths: Vec<PathMsg> = tests::read_log(&dir.join("path.bin"));
+        for m in &paths {
+            println!(
+                "t={:7.2} request {} effective tick {} map v{} {:?}: {} points, objective {:.1}, clearance {:.2}",
+                m.header.sim_time_ns as f64 * 1e-9,
+                m.request_id,
+                m.effective_tick,
+                m.map_version,
+                m.status,
+                m.count,
+                m.objective,
+                m.min_clearance_m
+            );
+            if m.status == PathStatus::NewPath {
+                let n = m.count as usize;
+                for (i, p) in m.points.iter().take(n).enumerate() {
+                    if i % every == 0 || i + 1 == n {
+                        println!(
+                            "    {i:4} t {:6.2} ({:7.2},{:7.2}) psi {:6.3} v {:5.2} c {:6.3}",
+                            p.t, p.x, p.y, p.heading, p.speed, p.curvature
+                        );
+                    }
+                }
+            }
+        }
+        return;
+    }
     let from: f64 = a.get(2).and_then(|s| s.parse().ok()).unwrap_or(0.0);
     let to: f64 = a
         .get(3)

@@ -9,7 +9,7 @@ fn known_failure_fields_reach_the_goal_without_collision() {
     let dir = repo().join("config/scenarios/known_failures");
     let files = scenario_files(&dir);
     // One scenario per failure class (known_failures/README.md).
-    assert_eq!(files.len(), 3, "{files:#?}");
+    assert_eq!(files.len(), 2, "{files:#?}");
     let mut bad = Vec::new();
     for f in &files {
         let name = f.file_stem().unwrap().to_str().unwrap().to_string();

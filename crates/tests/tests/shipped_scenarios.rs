@@ -6,7 +6,7 @@
 use tests::*;
 
 /// The `*.toml` files of `config/scenarios/` (README, "Scenarios and parameters").
-const SHIPPED_SCENARIOS: usize = 26;
+const SHIPPED_SCENARIOS: usize = 27;
 
 #[test]
 fn every_shipped_scenario_ends_as_intended_without_collision_or_supervisor_stop() {

@@ -21,8 +21,10 @@
 //!   all within the current direction segment (below).
 //! - **Reverse and cusps**: the path is split into direction segments at its cusps. The
 //!   reference follows one segment and ends standing at its cusp; once the truck stands
-//!   (|v| < [`CUSP_STOPPED_MPS`]) within `cusp_tolerance_m` of the cusp, the next segment is
-//!   followed. In a reverse segment the same model (2.3) runs with v < 0: the kinematics
+//!   (|v| < [`CUSP_STOPPED_MPS`]) within `cusp_tolerance_m` of the cusp, or past it in the
+//!   segment's direction of travel by at most [`CUSP_OVERSHOOT_M`] (a truck that rolled over the
+//!   cusp: the next segment, driven the other way, leads back over that point), the next segment
+//!   is followed. In a reverse segment the same model (2.3) runs with v < 0: the kinematics
 //!   `Ẋ = v cos ψ`, `ψ̇ = v c` give the reversed motion and the steering's sign, vRef ranges
 //!   over `[vehicle.min_speed_mps, 0]`, the speed over the same range (soft) and the powertrain
 //!   range is mirrored (reverse gear, as the plant's cruise controller). The footprint's rear is
@@ -123,6 +125,11 @@ pub const STANDING_SPEED_MPS: f64 = 0.3;
 /// The truck counts as stopped at a cusp below this speed, and the MPC moves on to the next
 /// direction segment [m/s] (the supervisor's standing speed).
 pub const CUSP_STOPPED_MPS: f64 = 0.1;
+/// A truck standing past the cusp (in the segment's direction of travel) by up to this much has
+/// reached it: the next segment turns back over the overshoot [m]. Before, a truck that rolled
+/// 0.9 m over a cusp crept on forward, away from the reference, until a re-plan (known failure
+/// `no_path_at_map_edge`, now the scenario `cusp_overshoot_at_map_edge`).
+pub const CUSP_OVERSHOOT_M: f64 = 3.0;
 /// Obstacle slack (m) above which a candidate method counts as infeasible in the selection.
 const METHOD_SLACK_TOL: f64 = 0.05;
 
@@ -790,19 +797,33 @@ impl LowLevelMpc {
             (c.x, c.y)
         };
         self.cusp = end(self.seg);
-        if !self.seg.last && e.pose.speed.abs() < CUSP_STOPPED_MPS {
-            let d = (self.cusp.0 - e.pose.x).hypot(self.cusp.1 - e.pose.y);
-            if d <= self.p.cusp_tolerance_m {
-                self.seg_index += 1;
-                self.seg = self.path.segment(self.seg_index);
-                self.cusp = end(self.seg);
-                // The previous plan drove the other way: linearise about the new reference.
-                self.prev_valid = false;
-            }
+        if !self.seg.last
+            && e.pose.speed.abs() < CUSP_STOPPED_MPS
+            && self.cusp_reached(path, e.pose.x, e.pose.y)
+        {
+            self.seg_index += 1;
+            self.seg = self.path.segment(self.seg_index);
+            self.cusp = end(self.seg);
+            // The previous plan drove the other way: linearise about the new reference.
+            self.prev_valid = false;
         }
         // The last vRef on the segment's side of zero (a take-over seeded with a speed
         // estimate's noise, or a cusp just passed).
         self.u_last[iu::VREF] = self.along_segment(self.u_last[iu::VREF]);
+    }
+
+    /// True when (x, y) is within `cusp_tolerance_m` of the current segment's cusp, or past it
+    /// in the segment's direction of travel by at most [`CUSP_OVERSHOOT_M`].
+    fn cusp_reached(&self, path: &PathMsg, x: f64, y: f64) -> bool {
+        let (dx, dy) = (x - self.cusp.0, y - self.cusp.1);
+        let d = dx.hypot(dy);
+        if d <= self.p.cusp_tolerance_m {
+            return true;
+        }
+        let c = &path.points()[self.seg.hi];
+        let (sn, cs) = c.heading.sin_cos();
+        let along = f64::from(self.seg.dir) * (dx * cs + dy * sn);
+        d <= CUSP_OVERSHOOT_M && along > 0.0
     }
 
     /// `v` inside the sign of the segment's direction (≥ 0 forward, ≤ 0 in reverse).
