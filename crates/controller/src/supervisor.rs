@@ -26,14 +26,17 @@
 //!
 //! **Evasion.** A stop does not help a truck that a track will run into where it stands (a
 //! crosser whose line passes through the standing truck). A standing truck looks
-//! `evade_look_s` ahead for such a track; when one is predicted, the supervisor checks two
-//! straight lines, forward and back along the heading, each driven from standstill at
-//! [`EVADE_ACCEL_MPS2`] up to `evade_speed_mps` over the look-ahead and then stopped at the
-//! comfort deceleration, against every known obstacle (tracks at their predicted place), and
-//! drives the clear one with the larger clearance to the tracks (vRef ±`evade_speed_mps`,
-//! curvature 0, mode [`ActuationMode::SupervisorEvade`]). It evades until the pose where the
-//! truck would stop is no longer threatened, then stops as above; when no line is clear it
-//! stands (counted in `evasion_blocked_ticks`).
+//! `evade_look_s` ahead for such a track; when one is predicted, the supervisor checks
+//! evasions: first the two straight ones, forward and back (curvature demand 0), then, when
+//! neither is clear, four arcs (forward and back, at full left and full right curvature). Each
+//! is driven from standstill at [`EVADE_ACCEL_MPS2`] up to `evade_speed_mps` over the
+//! look-ahead, with the truck's curvature following its demand as the steering of 2.3 does (lag
+//! `t_steer_s`, rate `max_curvature_rate_1pms`, from the curvature it has now), and then stopped
+//! at the comfort deceleration; it is checked against every known obstacle (tracks at their
+//! predicted place). The supervisor drives the clear one with the larger clearance to the tracks
+//! (vRef ±`evade_speed_mps`, its curvature demand, mode [`ActuationMode::SupervisorEvade`]). It
+//! evades until the pose where the truck would stop is no longer threatened, then stops as
+//! above; when no evasion is clear it stands (counted in `evasion_blocked_ticks`).
 //!
 //! # Memory allocation
 //! None after [`Supervisor::new`]: the trajectory and the nearby obstacles live in fixed-size
@@ -141,6 +144,8 @@ pub struct SupervisorInput<'a> {
     pub heading: f64,
     /// Speed [m/s].
     pub speed: f64,
+    /// Curvature [1/m] (the estimate's; where an evasion's steering starts from).
+    pub curvature: f64,
     /// The MPC's prediction of this tick (step 0 = now, `mpc_step_s` apart), or empty.
     pub prediction: &'a [PredictedPoint],
     /// Step of `prediction` [s].
@@ -169,6 +174,15 @@ pub struct Supervisor {
     hold_decel: f64,
     /// Direction of the evasion being driven (+1 forward, −1 back, 0 none).
     evading: f64,
+    /// Curvature demand of the evasion being driven [1/m].
+    evade_kappa: f64,
+    /// Steering of 2.3 for the evasion check: lag T_steer [s], rate limit [1/(m s)], largest
+    /// curvature [1/m].
+    t_steer: f64,
+    kappa_rate: f64,
+    /// Controller period: a command reaches the plant one period later [s].
+    period_s: f64,
+    kappa_max: f64,
     state: SupervisorState,
     near_overflow: u64,
 }
@@ -198,6 +212,11 @@ impl Supervisor {
             holding: SupervisorReason::None,
             hold_decel: 0.0,
             evading: 0.0,
+            evade_kappa: 0.0,
+            t_steer: v.t_steer_s.max(1e-3),
+            kappa_rate: v.max_curvature_rate_1pms,
+            period_s: 1.0 / params.controller.rate_hz,
+            kappa_max: v.max_curvature_1pm,
             state: SupervisorState {
                 time_to_hit_s: f64::INFINITY,
                 min_predicted_clearance_m: f64::INFINITY,
@@ -535,38 +554,48 @@ impl Supervisor {
             }
             return None;
         };
-        // An evasion under way keeps its direction; a new one tries back, then forward.
-        let dirs: &[f64] = match self.evading {
-            d if d > 0.0 => &[1.0],
-            d if d < 0.0 => &[-1.0],
-            _ => &[-1.0, 1.0],
+        // An evasion under way keeps its direction and curvature; a new one tries back, then
+        // forward, straight, and only when neither is clear the four arcs.
+        let k = self.kappa_max;
+        let under_way = [(self.evading, self.evade_kappa)];
+        let straight = [(-1.0, 0.0), (1.0, 0.0)];
+        let arcs = [(-1.0, k), (-1.0, -k), (1.0, k), (1.0, -k)];
+        let sets: [&[(f64, f64)]; 2] = if self.evading != 0.0 {
+            [&under_way, &[]]
+        } else {
+            [&straight, &arcs]
         };
-        let mut best: Option<(f64, f64)> = None;
-        let mut later: Option<(f64, f64)> = None;
-        for &dir in dirs {
-            match self.line_clear(inp, dir, v_signed) {
-                Ok(c) => {
-                    if best.is_none_or(|(_, b)| c > b) {
-                        best = Some((dir, c));
+        let mut best: Option<(f64, f64, f64)> = None;
+        let mut later: Option<(f64, f64, f64)> = None;
+        for set in sets {
+            for &(dir, kappa) in set {
+                match self.evasion_clear(inp, dir, kappa, v_signed) {
+                    Ok(c) => {
+                        if best.is_none_or(|(_, _, b)| c > b) {
+                            best = Some((dir, kappa, c));
+                        }
                     }
-                }
-                Err(t_hit) => {
-                    if later.is_none_or(|(_, t)| t_hit > t) {
-                        later = Some((dir, t_hit));
+                    Err(t_hit) => {
+                        if later.is_none_or(|(_, _, t)| t_hit > t) {
+                            later = Some((dir, kappa, t_hit));
+                        }
                     }
                 }
             }
+            if best.is_some() {
+                break;
+            }
         }
-        // No clear line: an evasion already under way goes on while it meets the track later
-        // than stopping where the truck would stand does (the lesser harm).
+        // No clear evasion: one already under way goes on while it meets the track later than
+        // stopping where the truck would stand does (the lesser harm).
         if best.is_none() && self.evading != 0.0 {
-            if let Some((dir, t_hit)) = later {
+            if let Some((dir, kappa, t_hit)) = later {
                 if t_hit > t_threat + 0.5 {
-                    best = Some((dir, f64::NEG_INFINITY));
+                    best = Some((dir, kappa, f64::NEG_INFINITY));
                 }
             }
         }
-        let Some((dir, _)) = best else {
+        let Some((dir, kappa, _)) = best else {
             self.state.evasion_blocked_ticks += 1;
             if self.evading != 0.0 {
                 self.stop_evading();
@@ -579,10 +608,11 @@ impl Supervisor {
             self.state.by_reason[SupervisorReason::Moving.index()] += 1;
         }
         self.evading = dir;
+        self.evade_kappa = kappa;
         self.holding = SupervisorReason::None;
         cmd.vref_mps = dir * self.p.evade_speed_mps;
         cmd.brake_demand_mps2 = 0.0;
-        cmd.curvature_demand_1pm = 0.0;
+        cmd.curvature_demand_1pm = kappa;
         cmd.mode = ActuationMode::SupervisorEvade;
         self.state.active = SupervisorReason::Moving;
         Some(SupervisorReason::Moving)
@@ -591,6 +621,7 @@ impl Supervisor {
     /// Ends an evasion with a held comfort stop (released once standing and clear).
     fn stop_evading(&mut self) {
         self.evading = 0.0;
+        self.evade_kappa = 0.0;
         self.holding = SupervisorReason::Moving;
         self.hold_decel = self.p.comfort_decel_mps2.min(self.max_decel);
     }
@@ -628,31 +659,66 @@ impl Supervisor {
         }
     }
 
-    /// The smallest margin-reduced clearance to the tracks along the straight evasion in
-    /// direction `dir` (+1 forward, −1 back), or `None` when it hits anything: tracks at their
-    /// predicted place along the nominal motion, static obstacles and candidates anywhere on the
-    /// line up to where a comfort stop at the end of the look-ahead would end. `Err` holds the
-    /// time of the first hit (0 for a static one beyond the look-ahead: never the lesser harm).
-    fn line_clear(&self, inp: &SupervisorInput<'_>, dir: f64, v_signed: f64) -> Result<f64, f64> {
+    /// The smallest margin-reduced clearance to the tracks along the evasion in direction `dir`
+    /// (+1 forward, −1 back) with curvature demand `kappa`, or `Err` when it hits anything:
+    /// tracks at their predicted place along the nominal motion, static obstacles and
+    /// candidates anywhere on it up to where a comfort stop at the end of the look-ahead would
+    /// end. `Err` holds the time of the first hit (0 for a static one: never the lesser harm).
+    fn evasion_clear(
+        &self,
+        inp: &SupervisorInput<'_>,
+        dir: f64,
+        kappa: f64,
+        v_signed: f64,
+    ) -> Result<f64, f64> {
         let v0 = if v_signed * dir > 0.0 {
             v_signed.abs()
         } else {
             0.0
         };
-        let (sn, cs) = inp.heading.sin_cos();
-        let at = |s: f64| {
-            let d = dir * s;
-            Sample::new(0.0, s, inp.x + d * cs, inp.y + d * sn, inp.heading)
-        };
         let look = self.p.evade_look_s;
         let steps = (look / SAMPLE_S).ceil() as usize;
         let mut min_c = f64::INFINITY;
+        // Pose and curvature along the evasion: the curvature follows the demand (2.10) once
+        // the command arrives, the heading turns by `dir·c·ds`.
+        let (mut x, mut y, mut psi) = (inp.x, inp.y, inp.heading);
+        let mut c = if inp.curvature.is_finite() {
+            inp.curvature
+        } else {
+            0.0
+        };
+        let mut s_prev = 0.0;
+        let period = self.period_s;
+        let advance =
+            |x: &mut f64, y: &mut f64, psi: &mut f64, c: &mut f64, ds: f64, dt: f64, t: f64| {
+                if t > period {
+                    let dc = ((kappa - *c) / self.t_steer).clamp(-self.kappa_rate, self.kappa_rate);
+                    *c += dc * dt;
+                }
+                let mid = *psi + 0.5 * dir * *c * ds;
+                *x += dir * ds * mid.cos();
+                *y += dir * ds * mid.sin();
+                *psi += dir * *c * ds;
+            };
         for k in 0..=steps {
             let t = k as f64 * SAMPLE_S;
-            let pose = at(self.evade_s(t, v0));
+            let s_now = self.evade_s(t, v0);
+            if k > 0 {
+                advance(
+                    &mut x,
+                    &mut y,
+                    &mut psi,
+                    &mut c,
+                    s_now - s_prev,
+                    SAMPLE_S,
+                    t,
+                );
+            }
+            s_prev = s_now;
+            let pose = Sample::new(0.0, s_now, x, y, psi);
             for o in &self.near {
-                let c = self.clearance(&pose, t, o);
-                if Self::is_hit(c, o.c0) {
+                let cl = self.clearance(&pose, t, o);
+                if Self::is_hit(cl, o.c0) {
                     return Err(if o.kind == SupervisorReason::Moving {
                         t
                     } else {
@@ -660,17 +726,22 @@ impl Supervisor {
                     });
                 }
                 if o.kind == SupervisorReason::Moving {
-                    min_c = min_c.min(c);
+                    min_c = min_c.min(cl);
                 }
             }
         }
-        // The static line on to where the stop after the look-ahead ends.
+        // The static check on to where the stop after the look-ahead ends (0.25 m apart).
         let ve = self.p.evade_speed_mps;
-        let s_look = self.evade_s(look, v0);
+        let s_look = s_prev;
         let s_end = s_look + ve * self.lag_s + ve * ve / (2.0 * self.p.comfort_decel_mps2);
         let mut s = s_look;
+        let mut t = look;
         while s <= s_end + 0.25 {
-            let pose = at(s);
+            let dt = 0.25 / ve.max(0.1);
+            t += dt;
+            advance(&mut x, &mut y, &mut psi, &mut c, 0.25, dt, t);
+            s += 0.25;
+            let pose = Sample::new(0.0, s, x, y, psi);
             for o in self
                 .near
                 .iter()
@@ -680,7 +751,6 @@ impl Supervisor {
                     return Err(0.0);
                 }
             }
-            s += 0.25;
         }
         Ok(min_c)
     }

@@ -481,6 +481,7 @@ impl ControllerCore {
             y: e.y,
             heading: e.heading,
             speed: e.speed,
+            curvature: self.est.ego.curvature,
             prediction,
             mpc_step_s,
             path: &self.path,

@@ -81,6 +81,7 @@ fn drive_straight_at(
             y: s.y,
             heading: s.psi,
             speed: s.v,
+            curvature: s.c,
             prediction: &pred,
             mpc_step_s: 0.1,
             path: &path,
@@ -182,9 +183,20 @@ fn a_standing_truck_a_crosser_would_run_into_backs_out_of_its_way() {
         "clearance {:.3} m",
         run.min_clearance
     );
-    // The same truck with an obstacle right behind it: no clear line back, and forward runs
-    // into the crosser; it stands (and is hit: not at fault, nothing better was possible).
+    // The same truck with an obstacle right behind it: no clear line back, and straight on
+    // runs into the crosser; a forward arc turns the front out of the crosser's way.
     let map = tests::map_of(&[(-3.0, 0.0, 1.5)]);
+    let run = drive_straight_at(&p, &map, &crosser_into_the_standing_truck(), 0.0, 10.0);
+    assert!(run.modes_evade > 0, "no evasion");
+    assert!(run.final_x > 1.0, "evaded forward: x {:.2} m", run.final_x);
+    assert!(
+        run.min_clearance > 0.0,
+        "clearance {:.3} m",
+        run.min_clearance
+    );
+    // Boxed in, an obstacle behind and one ahead: no evasion is clear; it stands (and is hit:
+    // not at fault, nothing better was possible).
+    let map = tests::map_of(&[(-3.0, 0.0, 1.5), (7.0, 0.0, 1.5)]);
     let run = drive_straight_at(&p, &map, &crosser_into_the_standing_truck(), 0.0, 10.0);
     assert_eq!(run.modes_evade, 0);
     assert!(
@@ -296,6 +308,7 @@ fn path_verdict(clearance: f64) -> SupervisorReason {
         y: 0.0,
         heading: 0.0,
         speed: 5.0,
+        curvature: 0.0,
         prediction: &[],
         mpc_step_s: 0.1,
         path: &path,
@@ -331,6 +344,7 @@ fn unconfirmed_candidates_count_as_obstacles() {
         y: 0.0,
         heading: 0.0,
         speed: 6.0,
+        curvature: 0.0,
         prediction: &pred,
         mpc_step_s: 0.1,
         path: &path,

@@ -63,6 +63,7 @@ fn the_supervisor_step_allocates_nothing_intervening_or_not() {
                 y: 0.0,
                 heading: 0.0,
                 speed: v,
+                curvature: 0.0,
                 prediction: if k % 3 == 0 { &[] } else { &pred },
                 mpc_step_s: 0.1,
                 path: &path,
