@@ -65,6 +65,9 @@ pub const STANDING_MPS: f64 = 0.1;
 /// slower than the powertrain's 1.5 m/s²; tracks are checked against this nominal motion, static
 /// obstacles along the whole line to where it would stop) [m/s²].
 pub const EVADE_ACCEL_MPS2: f64 = 0.6;
+/// An evasion ends once the truck's stop is clear of every track by this much more than
+/// `moving_margin_m` [m].
+pub const EVADE_RELEASE_BUFFER_M: f64 = 0.5;
 
 /// One checked sample: pose, time and arc length along the trajectory.
 #[derive(Debug, Clone, Copy, Default)]
@@ -548,7 +551,15 @@ impl Supervisor {
             return None;
         }
         let v_signed = inp.speed;
-        let Some(t_threat) = self.threatened(inp, v_signed) else {
+        // Hysteresis: an evasion under way goes on until the stop is clear by a further
+        // [`EVADE_RELEASE_BUFFER_M`] (a track's prediction a few seconds ahead is off by tenths
+        // of a metre; ended at the bare margin, the truck stopped where the track then hit it).
+        let buffer = if self.evading != 0.0 {
+            EVADE_RELEASE_BUFFER_M
+        } else {
+            0.0
+        };
+        let Some(t_threat) = self.threatened(inp, v_signed, buffer) else {
             if self.evading != 0.0 {
                 self.stop_evading();
             }
@@ -627,22 +638,35 @@ impl Supervisor {
     }
 
     /// The time at which a track will run into the truck where it would stand (at its pose now,
-    /// or, moving at `v_signed`, where a comfort stop along the heading ends); `None` when none
-    /// does within the look-ahead.
-    fn threatened(&self, inp: &SupervisorInput<'_>, v_signed: f64) -> Option<f64> {
-        let a = self.p.comfort_decel_mps2.min(self.max_decel);
+    /// or, moving at `v_signed`, anywhere between where an emergency stop and a comfort stop
+    /// along the heading end: the controller may stop harder than the supervisor assumes);
+    /// `None` when none does within the look-ahead. `buffer` is added to the margin.
+    fn threatened(&self, inp: &SupervisorInput<'_>, v_signed: f64, buffer: f64) -> Option<f64> {
         let v = v_signed.abs();
-        let d_stop = v * self.lag_s + v * v / (2.0 * a);
         let (sn, cs) = inp.heading.sin_cos();
-        let d = d_stop * v_signed.signum();
-        let pose = Sample::new(0.0, 0.0, inp.x + d * cs, inp.y + d * sn, inp.heading);
+        let lo = self.p.comfort_decel_mps2.min(self.max_decel);
+        let decels = [lo, 0.5 * (lo + self.max_decel), self.max_decel];
+        let n_poses = if v < STANDING_MPS { 1 } else { decels.len() };
         let steps = (self.p.evade_look_s / SAMPLE_S).ceil() as usize;
-        (0..=steps).map(|k| k as f64 * SAMPLE_S).find(|&t| {
-            self.near
-                .iter()
-                .filter(|o| o.kind == SupervisorReason::Moving)
-                .any(|o| Self::is_hit(self.clearance(&pose, t, o), o.c0))
-        })
+        decels[..n_poses]
+            .iter()
+            .filter_map(|&a| {
+                let d_stop = (v * self.lag_s + v * v / (2.0 * a)) * v_signed.signum();
+                let pose = Sample::new(
+                    0.0,
+                    0.0,
+                    inp.x + d_stop * cs,
+                    inp.y + d_stop * sn,
+                    inp.heading,
+                );
+                (0..=steps).map(|k| k as f64 * SAMPLE_S).find(|&t| {
+                    self.near
+                        .iter()
+                        .filter(|o| o.kind == SupervisorReason::Moving)
+                        .any(|o| Self::is_hit(self.clearance(&pose, t, o) - buffer, o.c0 - buffer))
+                })
+            })
+            .reduce(f64::min)
     }
 
     /// Distance along an evasion `t` seconds in, from `v0` (in the evasion's direction, ≥ 0):

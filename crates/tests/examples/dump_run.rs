@@ -91,8 +91,8 @@ fn main() {
             );
             for k in s.tracks.tracks.iter().take(s.tracks.count as usize) {
                 print!(
-                    " | trk{} ({:.1},{:.1}) h {:.2} v {:.2} r {:.1}",
-                    k.id, k.x, k.y, k.heading, k.speed, k.radius
+                    " | trk{} ({:.1},{:.1}) h {:.2} v {:.2} w {:.2} {:?} r {:.1}",
+                    k.id, k.x, k.y, k.heading, k.speed, k.turn_rate, k.model, k.radius
                 );
             }
         }
