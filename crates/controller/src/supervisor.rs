@@ -33,7 +33,9 @@
 //! look-ahead, with the truck's curvature following its demand as the steering of 2.3 does (lag
 //! `t_steer_s`, rate `max_curvature_rate_1pms`, from the curvature it has now), and then stopped
 //! at the comfort deceleration; it is checked against every known obstacle (tracks at their
-//! predicted place). The supervisor drives the clear one with the larger clearance to the tracks
+//! predicted place). Evasions that keep the footprint [`EVADE_BOUND_MARGIN_M`] inside the map's
+//! bounds come first, then those that keep it inside the map, then the rest (a truck evaded
+//! off the map gets no path from the planner, but that is still better than being hit). The supervisor drives the clear one with the larger clearance to the tracks
 //! (vRef ±`evade_speed_mps`, its curvature demand, mode [`ActuationMode::SupervisorEvade`]). It
 //! evades until the pose where the truck would stop is no longer threatened, then stops as
 //! above; when no evasion is clear it stands (counted in `evasion_blocked_ticks`).
@@ -65,6 +67,10 @@ pub const STANDING_MPS: f64 = 0.1;
 /// slower than the powertrain's 1.5 m/s²; tracks are checked against this nominal motion, static
 /// obstacles along the whole line to where it would stop) [m/s²].
 pub const EVADE_ACCEL_MPS2: f64 = 0.6;
+/// Evasions that keep the footprint this far inside the map's bounds come first (the planner keeps its
+/// covering circles `accept_clearance_m` inside them, and plans no path from a truck that is
+/// not) [m].
+pub const EVADE_BOUND_MARGIN_M: f64 = 1.0;
 /// An evasion ends once the truck's stop is clear of every track by this much more than
 /// `moving_margin_m` [m].
 pub const EVADE_RELEASE_BUFFER_M: f64 = 0.5;
@@ -185,6 +191,9 @@ pub struct Supervisor {
     kappa_rate: f64,
     /// Controller period: a command reaches the plant one period later [s].
     period_s: f64,
+    /// The map's bounds `[x_min, x_max, y_min, y_max]` an evasion stays inside (none: no
+    /// bound, see [`Self::set_bounds`]).
+    bounds: Option<[f64; 4]>,
     kappa_max: f64,
     state: SupervisorState,
     near_overflow: u64,
@@ -219,6 +228,7 @@ impl Supervisor {
             t_steer: v.t_steer_s.max(1e-3),
             kappa_rate: v.max_curvature_rate_1pms,
             period_s: 1.0 / params.controller.rate_hz,
+            bounds: None,
             kappa_max: v.max_curvature_1pm,
             state: SupervisorState {
                 time_to_hit_s: f64::INFINITY,
@@ -227,6 +237,19 @@ impl Supervisor {
             },
             near_overflow: 0,
         }
+    }
+
+    /// The map's bounds `[x_min, x_max, y_min, y_max]`: evasions that keep the footprint
+    /// [`EVADE_BOUND_MARGIN_M`] inside them (or no closer than where it starts) come first.
+    pub fn set_bounds(&mut self, b: [f64; 4]) {
+        self.bounds = Some(b);
+    }
+
+    /// Clearance of the footprint at `pose` inside the map's bounds (infinite without them).
+    fn bound_clearance(&self, pose: &Sample, heading: f64) -> f64 {
+        self.bounds.map_or(f64::INFINITY, |b| {
+            self.footprint.box_clearance(pose.x, pose.y, heading, b)
+        })
     }
 
     /// The state after the last [`Self::step`].
@@ -566,7 +589,10 @@ impl Supervisor {
             return None;
         };
         // An evasion under way keeps its direction and curvature; a new one tries back, then
-        // forward, straight, and only when neither is clear the four arcs.
+        // forward, straight, and the four arcs when neither is clear inside the map. Ranked by
+        // the map's bounds first (keeps `EVADE_BOUND_MARGIN_M`; keeps the footprint inside the
+        // map; leaves it: the planner has no path from there, but a collision is worse), then
+        // by the clearance to the tracks.
         let k = self.kappa_max;
         let under_way = [(self.evading, self.evade_kappa)];
         let straight = [(-1.0, 0.0), (1.0, 0.0)];
@@ -577,13 +603,17 @@ impl Supervisor {
             [&straight, &arcs]
         };
         let mut best: Option<(f64, f64, f64)> = None;
+        let mut best_tier = u8::MAX;
         let mut later: Option<(f64, f64, f64)> = None;
         for set in sets {
             for &(dir, kappa) in set {
                 match self.evasion_clear(inp, dir, kappa, v_signed) {
-                    Ok(c) => {
-                        if best.is_none_or(|(_, _, b)| c > b) {
+                    Ok((c, tier)) => {
+                        if tier < best_tier
+                            || (tier == best_tier && best.is_none_or(|(_, _, b)| c > b))
+                        {
                             best = Some((dir, kappa, c));
+                            best_tier = tier;
                         }
                     }
                     Err(t_hit) => {
@@ -593,7 +623,7 @@ impl Supervisor {
                     }
                 }
             }
-            if best.is_some() {
+            if best_tier == 0 {
                 break;
             }
         }
@@ -684,7 +714,9 @@ impl Supervisor {
     }
 
     /// The smallest margin-reduced clearance to the tracks along the evasion in direction `dir`
-    /// (+1 forward, −1 back) with curvature demand `kappa`, or `Err` when it hits anything:
+    /// (+1 forward, −1 back) with curvature demand `kappa`, with its tier by the map's bounds
+    /// (0: keeps [`EVADE_BOUND_MARGIN_M`], or no less than where the truck is; 1: keeps the
+    /// footprint inside the map; 2: leaves the map), or `Err` when it hits anything:
     /// tracks at their predicted place along the nominal motion, static obstacles and
     /// candidates anywhere on it up to where a comfort stop at the end of the look-ahead would
     /// end. `Err` holds the time of the first hit (0 for a static one: never the lesser harm).
@@ -694,7 +726,7 @@ impl Supervisor {
         dir: f64,
         kappa: f64,
         v_signed: f64,
-    ) -> Result<f64, f64> {
+    ) -> Result<(f64, u8), f64> {
         let v0 = if v_signed * dir > 0.0 {
             v_signed.abs()
         } else {
@@ -712,6 +744,8 @@ impl Supervisor {
             0.0
         };
         let mut s_prev = 0.0;
+        let b0 = self.bound_clearance(&Sample::new(0.0, 0.0, x, y, psi), psi);
+        let mut b_min = f64::INFINITY;
         let period = self.period_s;
         let advance =
             |x: &mut f64, y: &mut f64, psi: &mut f64, c: &mut f64, ds: f64, dt: f64, t: f64| {
@@ -740,6 +774,7 @@ impl Supervisor {
             }
             s_prev = s_now;
             let pose = Sample::new(0.0, s_now, x, y, psi);
+            b_min = b_min.min(self.bound_clearance(&pose, psi));
             for o in &self.near {
                 let cl = self.clearance(&pose, t, o);
                 if Self::is_hit(cl, o.c0) {
@@ -766,6 +801,7 @@ impl Supervisor {
             advance(&mut x, &mut y, &mut psi, &mut c, 0.25, dt, t);
             s += 0.25;
             let pose = Sample::new(0.0, s, x, y, psi);
+            b_min = b_min.min(self.bound_clearance(&pose, psi));
             for o in self
                 .near
                 .iter()
@@ -776,7 +812,14 @@ impl Supervisor {
                 }
             }
         }
-        Ok(min_c)
+        let tier = if b_min >= EVADE_BOUND_MARGIN_M.min(b0 - 0.02) {
+            0
+        } else if b_min >= 0.0_f64.min(b0 - 0.02) {
+            1
+        } else {
+            2
+        };
+        Ok((min_c, tier))
     }
 
     /// Clearance of sample `k`'s footprint (at time `t` for tracks) to obstacle `o`, minus the

@@ -184,7 +184,12 @@ impl ControllerCore {
             mpc_engaged: false,
             mpc_methods: 0,
             estimator_ns: 0,
-            supervisor: Box::new(Supervisor::new(&params)),
+            supervisor: {
+                let mut sup = Box::new(Supervisor::new(&params));
+                let m = &loaded.scenario.map;
+                sup.set_bounds([m.x_min, m.x_max, m.y_min, m.y_max]);
+                sup
+            },
             supervisor_ns: 0,
             no_path_answers: 0,
             gave_up: false,
@@ -497,9 +502,12 @@ impl ControllerCore {
         ) != SupervisorReason::None;
         if overridden {
             if let Some((mpc, _)) = &mut self.mpc {
-                // The MPC's next tick starts from the command that was really sent.
-                let (e_i, a_b) = mpc.internal_states();
-                mpc.set_last_command(&a, e_i, a_b);
+                // The MPC's next tick starts from the command that was really sent, and its
+                // model of the cruise controller's integral and the brake is advanced with that
+                // command, not its own (after a 6 s evasion at 2.5 m/s the MPC's integral had
+                // run far negative: it predicted the truck would reverse with vRef 0 and the
+                // truck stood through 73 re-plans, tuning field gen_9501_0452).
+                mpc.command_applied(&a);
             }
         }
         self.supervisor_ns = t_sup.elapsed().as_nanos() as u64;

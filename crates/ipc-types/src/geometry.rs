@@ -38,6 +38,26 @@ impl Footprint {
         (hx * hx + self.half_width_m * self.half_width_m).sqrt()
     }
 
+    /// Smallest signed distance of the footprint's corners at pose `(x, y, heading)` inside the
+    /// box `[x_min, x_max] × [y_min, y_max]`: positive when the whole rectangle is inside.
+    pub fn box_clearance(&self, x: f64, y: f64, heading: f64, b: [f64; 4]) -> f64 {
+        let (s, c) = heading.sin_cos();
+        let [x_min, x_max, y_min, y_max] = b;
+        let mut m = f64::INFINITY;
+        for lx in [self.front_m, -self.rear_m] {
+            for ly in [self.half_width_m, -self.half_width_m] {
+                let px = x + c * lx - s * ly;
+                let py = y + s * lx + c * ly;
+                m = m
+                    .min(px - x_min)
+                    .min(x_max - px)
+                    .min(py - y_min)
+                    .min(y_max - py);
+            }
+        }
+        m
+    }
+
     /// Offset of the rectangle's centre ahead of the reference point [m].
     pub fn centre_offset(&self) -> f64 {
         0.5 * (self.front_m - self.rear_m)

@@ -6,7 +6,7 @@
 use controller::baseline::straight_path;
 use controller::mpc::PredictedPoint;
 use controller::path::TrackedPath;
-use controller::supervisor::{Supervisor, SupervisorInput};
+use controller::supervisor::{Supervisor, SupervisorInput, EVADE_BOUND_MARGIN_M};
 use ipc_types::{
     Actuation, ActuationMode, MapSnapshot, MotionModel, PathMsg, Pose, SupervisorReason, Track,
     TrackList, TruckState,
@@ -41,9 +41,25 @@ fn drive_straight_at(
     v: f64,
     secs: f64,
 ) -> Run {
+    drive_straight_in(p, map, None, tracks, v, secs)
+}
+
+/// [`drive_straight_at`] with the map's bounds `[x_min, x_max, y_min, y_max]` known to the
+/// supervisor.
+fn drive_straight_in(
+    p: &config::Params,
+    map: &MapSnapshot,
+    bounds: Option<[f64; 4]>,
+    tracks: &TrackList,
+    v: f64,
+    secs: f64,
+) -> Run {
     let model = TruckModel::new(&p.vehicle);
     let fp = p.vehicle.footprint();
     let mut sup = Supervisor::new(p);
+    if let Some(b) = bounds {
+        sup.set_bounds(b);
+    }
     let mut s = TruckState {
         v,
         ..Default::default()
@@ -202,6 +218,38 @@ fn a_standing_truck_a_crosser_would_run_into_backs_out_of_its_way() {
     assert!(
         run.min_clearance < 0.0,
         "clearance {:.3}",
+        run.min_clearance
+    );
+}
+
+#[test]
+fn an_evasion_stays_inside_the_map() {
+    // The crosser of the test above, with the map's edge 1.5 m behind the rear end (the truck
+    // backs out 3.5 m without it): reversing would leave the map, where the planner finds no
+    // path from; the evasion goes forward, on an arc, or not at all, and never backs the
+    // footprint closer than EVADE_BOUND_MARGIN_M to the edge.
+    let p = params();
+    let rear = p.vehicle.footprint().rear_m;
+    let bounds = [-rear - 1.5, 200.0, -100.0, 100.0];
+    let run = drive_straight_in(
+        &p,
+        &MapSnapshot::default(),
+        Some(bounds),
+        &crosser_into_the_standing_truck(),
+        0.0,
+        10.0,
+    );
+    let min_x = bounds[0] + EVADE_BOUND_MARGIN_M + rear - 0.05;
+    assert!(
+        run.final_x >= min_x,
+        "backed to x {:.2} m (at least {min_x:.2} m), the edge at {:.2} m",
+        run.final_x,
+        bounds[0]
+    );
+    assert!(run.modes_evade > 0, "no evasion");
+    assert!(
+        run.min_clearance > 0.0,
+        "clearance {:.3} m",
         run.min_clearance
     );
 }

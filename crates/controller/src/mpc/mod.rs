@@ -406,6 +406,8 @@ pub struct LowLevelMpc {
     u_last: Input,
     e_i: f64,
     a_b: f64,
+    /// `(v, e_i, a_b, dt)` of the last emitted tick, before its internal-state update.
+    internal_before: (f64, f64, f64, f64),
     fallback_ticks: u32,
     stopping: bool,
     path: PathCache,
@@ -548,6 +550,7 @@ impl LowLevelMpc {
             u_last: Input::zeros(),
             e_i: 0.0,
             a_b: 0.0,
+            internal_before: (0.0, 0.0, 0.0, 0.0),
             fallback_ticks: 0,
             stopping: false,
             path: PathCache::default(),
@@ -623,6 +626,44 @@ impl LowLevelMpc {
         self.u_last = Input::from([a.vref_mps, a.curvature_demand_1pm, a.brake_demand_mps2]);
         self.e_i = e_i;
         self.a_b = a_b;
+    }
+
+    /// The command actually sent this tick differs from the MPC's own (the safety supervisor
+    /// overrode it): the next tick starts from it, and the internal model of `(e_i, a_b)` is
+    /// advanced over this tick with it instead.
+    pub fn command_applied(&mut self, a: &Actuation) {
+        self.u_last = Input::from([a.vref_mps, a.curvature_demand_1pm, a.brake_demand_mps2]);
+        let (v, e_i, a_b, dt) = self.internal_before;
+        let u = self.u_last;
+        let (e_i, a_b) = self.advance_internal(v, e_i, a_b, &u, dt);
+        self.e_i = e_i;
+        self.a_b = a_b;
+    }
+
+    /// `(e_i, a_b)` after `dt` from speed `v` and `(e_i, a_b)` under command `cmd`
+    /// (non-finite results reset to 0).
+    fn advance_internal(&self, v: f64, e_i: f64, a_b: f64, cmd: &Input, dt: f64) -> (f64, f64) {
+        let x = State::from([
+            0.0,
+            0.0,
+            if v.is_finite() { v } else { 0.0 },
+            0.0,
+            0.0,
+            e_i,
+            a_b,
+        ]);
+        let xn = self.model.integrate_plant(&x, cmd, dt, 1);
+        let e_i = if xn[ix::EI].is_finite() {
+            xn[ix::EI].clamp(-1e3, 1e3)
+        } else {
+            0.0
+        };
+        let a_b = if xn[ix::AB].is_finite() {
+            xn[ix::AB].clamp(0.0, self.model.max_brake)
+        } else {
+            0.0
+        };
+        (e_i, a_b)
     }
 
     /// Bench and test hook: everything a tick does before the solve (reference, linearisation,
@@ -955,31 +996,12 @@ impl LowLevelMpc {
         out.actuation.brake_demand_mps2 = cmd[iu::BD];
         out.actuation.mode = mode;
         out.status = status;
-        // Internal model of the unmeasured e_i and F_brake / m.
-        let x = State::from([
-            0.0,
-            0.0,
-            if e.pose.speed.is_finite() {
-                e.pose.speed
-            } else {
-                0.0
-            },
-            0.0,
-            0.0,
-            self.e_i,
-            self.a_b,
-        ]);
-        let xn = self.model.integrate_plant(&x, &cmd, dt, 1);
-        self.e_i = if xn[ix::EI].is_finite() {
-            xn[ix::EI].clamp(-1e3, 1e3)
-        } else {
-            0.0
-        };
-        self.a_b = if xn[ix::AB].is_finite() {
-            xn[ix::AB].clamp(0.0, self.model.max_brake)
-        } else {
-            0.0
-        };
+        // Internal model of the unmeasured e_i and F_brake / m (kept from before this tick
+        // for `command_applied`).
+        self.internal_before = (e.pose.speed, self.e_i, self.a_b, dt);
+        let (e_i, a_b) = self.advance_internal(e.pose.speed, self.e_i, self.a_b, &cmd, dt);
+        self.e_i = e_i;
+        self.a_b = a_b;
         status
     }
 
