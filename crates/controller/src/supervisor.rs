@@ -71,6 +71,9 @@ pub const EVADE_ACCEL_MPS2: f64 = 0.6;
 /// covering circles `accept_clearance_m` inside them, and plans no path from a truck that is
 /// not) [m].
 pub const EVADE_BOUND_MARGIN_M: f64 = 1.0;
+/// Next come evasions that keep the footprint this far inside the map (the truck drives a
+/// little off the checked line; the planner plans from a footprint inside the map) [m].
+pub const EVADE_BOUND_INSIDE_M: f64 = 0.3;
 /// An evasion ends once the truck's stop is clear of every track by this much more than
 /// `moving_margin_m` [m].
 pub const EVADE_RELEASE_BUFFER_M: f64 = 0.5;
@@ -715,8 +718,8 @@ impl Supervisor {
 
     /// The smallest margin-reduced clearance to the tracks along the evasion in direction `dir`
     /// (+1 forward, −1 back) with curvature demand `kappa`, with its tier by the map's bounds
-    /// (0: keeps [`EVADE_BOUND_MARGIN_M`], or no less than where the truck is; 1: keeps the
-    /// footprint inside the map; 2: leaves the map), or `Err` when it hits anything:
+    /// (0: keeps [`EVADE_BOUND_MARGIN_M`], or no less than where the truck is; 1: keeps
+    /// [`EVADE_BOUND_INSIDE_M`]; 2: the rest, out to leaving the map), or `Err` when it hits anything:
     /// tracks at their predicted place along the nominal motion, static obstacles and
     /// candidates anywhere on it up to where a comfort stop at the end of the look-ahead would
     /// end. `Err` holds the time of the first hit (0 for a static one: never the lesser harm).
@@ -814,7 +817,7 @@ impl Supervisor {
         }
         let tier = if b_min >= EVADE_BOUND_MARGIN_M.min(b0 - 0.02) {
             0
-        } else if b_min >= 0.0_f64.min(b0 - 0.02) {
+        } else if b_min >= EVADE_BOUND_INSIDE_M.min(b0 - 0.02) {
             1
         } else {
             2

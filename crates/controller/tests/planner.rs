@@ -881,3 +881,30 @@ fn repeated_stuck_requests_from_one_pose_do_not_get_the_same_path_again() {
     assert_eq!(rep.repeats, 0);
     assert_eq!(rep.forced_dir, 0.0);
 }
+
+#[test]
+fn a_start_whose_covering_circles_reach_past_the_map_edge_still_gets_a_path() {
+    // one_obstacle with the truck standing facing west, its rear end 0.3 m inside the map's
+    // east edge (where an evasion may leave it): its covering circles reach past the edge. The
+    // search runs with the bound margin the start allows; the path keeps the footprint inside.
+    let l = load("one_obstacle");
+    let mut s = l.scenario.clone();
+    let fp = l.params.vehicle.footprint();
+    s.start.x = s.map.x_max - fp.rear_m - 0.3;
+    s.start.y = 0.5 * (s.map.y_min + s.map.y_max) + 10.0;
+    s.start.heading = std::f64::consts::PI;
+    s.start.speed = 0.0;
+    let r = plan_offline(&s, &l.params).unwrap();
+    assert_eq!(
+        r.report.status,
+        PathStatus::NewPath,
+        "no path from a start 0.3 m inside the edge"
+    );
+    let pts = &r.path.points[..r.path.count as usize];
+    let b = [s.map.x_min, s.map.x_max, s.map.y_min, s.map.y_max];
+    let worst = pts
+        .iter()
+        .map(|p| fp.box_clearance(p.x, p.y, p.heading, b))
+        .fold(f64::INFINITY, f64::min);
+    assert!(worst > 0.0, "the path leaves the map: {worst:.3} m");
+}

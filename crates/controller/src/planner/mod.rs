@@ -341,6 +341,22 @@ impl HighLevelPlanner {
         self.fp
     }
 
+    /// The smallest distance of the covering circles at pose `p` inside the map's bounds
+    /// (negative: a circle reaches past an edge).
+    fn cover_bound_slack(&self, p: (f64, f64, f64)) -> f64 {
+        let b = &self.bounds;
+        let r = self.cover.radius;
+        (0..self.cover.n)
+            .map(|j| {
+                let (cx, cy) = self.cover.centre(j, p.0, p.1, p.2);
+                (cx - r - b.x_min)
+                    .min(b.x_max - cx - r)
+                    .min(cy - r - b.y_min)
+                    .min(b.y_max - cy - r)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The map bounds.
     pub fn bounds(&self) -> Bounds {
         self.bounds
@@ -419,6 +435,13 @@ impl HighLevelPlanner {
             ) {
                 break;
             }
+        }
+        // A truck whose footprint is inside the map but whose covering circles reach past its
+        // edge (after an evasion, say) searches with the bound margin its start allows, below
+        // zero; the dense check still keeps the footprint itself inside.
+        let slack = self.cover_bound_slack(p0);
+        if slack < set.bound_margin {
+            set.bound_margin = slack - 0.01;
         }
         let mut lim = self.lim;
         lim.v_forward *= speed_scale;
