@@ -908,3 +908,41 @@ fn a_start_whose_covering_circles_reach_past_the_map_edge_still_gets_a_path() {
         .fold(f64::INFINITY, f64::min);
     assert!(worst > 0.0, "the path leaves the map: {worst:.3} m");
 }
+
+#[test]
+fn a_start_partly_off_the_map_gets_a_path_back_into_it() {
+    // one_obstacle with the truck facing west, its rear end 0.3 m past the map's east edge (an
+    // evasion that had nowhere else to go): the path may stay that far off the map for its
+    // first OFF_MAP_RELAX_M, and keeps the acceptance clearance inside after that.
+    let l = load("one_obstacle");
+    let mut s = l.scenario.clone();
+    let fp = l.params.vehicle.footprint();
+    s.start.x = s.map.x_max - fp.rear_m + 0.3;
+    s.start.y = 0.5 * (s.map.y_min + s.map.y_max) + 10.0;
+    s.start.heading = std::f64::consts::PI;
+    s.start.speed = 0.0;
+    let b = [s.map.x_min, s.map.x_max, s.map.y_min, s.map.y_max];
+    let c0 = fp.box_clearance(s.start.x, s.start.y, s.start.heading, b);
+    assert!(c0 < 0.0, "the start is off the map: {c0:.3}");
+    let r = plan_offline(&s, &l.params).unwrap();
+    assert_eq!(
+        r.report.status,
+        PathStatus::NewPath,
+        "no path from a start {c0:.2} m off the map"
+    );
+    let pts = &r.path.points[..r.path.count as usize];
+    let mut run = 0.0;
+    for w in pts.windows(2) {
+        run += (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
+        let c = fp.box_clearance(w[1].x, w[1].y, w[1].heading, b);
+        let need = if run <= controller::planner::OFF_MAP_RELAX_M + 1.0 {
+            c0 - 0.1
+        } else {
+            0.0
+        };
+        assert!(
+            c >= need,
+            "{run:.1} m along: {c:.3} m inside the map (at least {need:.3})"
+        );
+    }
+}

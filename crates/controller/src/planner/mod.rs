@@ -66,6 +66,9 @@ pub const MAX_GRID_CELLS: usize = 20_000_000;
 /// iterations to the same objective).
 pub const SHORTCUT_RADIUS_FACTOR: f64 = 3.0;
 
+/// A path from a footprint partly off the map may stay as far off it as the start is for this
+/// long, then keeps the acceptance clearance inside [m].
+pub const OFF_MAP_RELAX_M: f64 = 15.0;
 /// Candidate stretches checked per pose by the shortcut pass (bounds its time).
 pub const SHORTCUT_TRIES: usize = 16;
 
@@ -681,6 +684,23 @@ impl HighLevelPlanner {
             obstacles,
             &self.bounds,
         );
+        // A footprint partly off the map (an evasion may leave it there) is judged against the
+        // obstacles alone, and the path may stay as far off the map as the start is for its
+        // first `OFF_MAP_RELAX_M`; after that it keeps the acceptance clearance inside.
+        let bb = [b.x_min, b.x_max, b.y_min, b.y_max];
+        let c_bnd_start = fp.box_clearance(start.x, start.y, start.heading, bb);
+        let off_map = c_bnd_start <= 0.0;
+        let far = Bounds {
+            x_min: -1e9,
+            x_max: 1e9,
+            y_min: -1e9,
+            y_max: 1e9,
+        };
+        let c_start = if off_map {
+            collision::exact_clearance(&self.fp, start.x, start.y, start.heading, obstacles, &far)
+        } else {
+            c_start
+        };
         let accept = self.p.accept_clearance_m.min(0.8 * c_start);
         if c_start <= 0.0 {
             rep.status = PathStatus::NoPath;
@@ -706,6 +726,33 @@ impl HighLevelPlanner {
                 return None;
             }
             let d = scp::dense(t, ocp.wheelbase, 8);
+            if off_map {
+                let c = collision::dense_clearance(
+                    &fp,
+                    d.iter().map(|s| (s.1[0], s.1[1], s.1[2])),
+                    obstacles,
+                    &far,
+                    step,
+                );
+                let mut run = 0.0;
+                let mut prev: Option<(f64, f64)> = None;
+                for s in &d {
+                    let (x, y, psi) = (s.1[0], s.1[1], s.1[2]);
+                    if let Some((px, py)) = prev {
+                        run += (x - px).hypot(y - py);
+                    }
+                    prev = Some((x, y));
+                    let need = if run <= OFF_MAP_RELAX_M {
+                        c_bnd_start - 0.05
+                    } else {
+                        accept
+                    };
+                    if fp.box_clearance(x, y, psi, bb) < need {
+                        return None;
+                    }
+                }
+                return (c >= accept).then(|| scp::objective(t, &ocp));
+            }
             let c = collision::dense_clearance(
                 &fp,
                 d.iter().map(|s| (s.1[0], s.1[1], s.1[2])),
