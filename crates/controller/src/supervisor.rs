@@ -33,7 +33,9 @@
 //! look-ahead, with the truck's curvature following its demand as the steering of 2.3 does (lag
 //! `t_steer_s`, rate `max_curvature_rate_1pms`, from the curvature it has now), and then stopped
 //! at the comfort deceleration; it is checked against every known obstacle (tracks at their
-//! predicted place). Evasions that keep the footprint [`EVADE_BOUND_MARGIN_M`] inside the map's
+//! predicted place). Among evasions equal by the map's bounds (below), those that end where
+//! no track runs into the standing truck within another look-ahead come first (fleeing along a
+//! faster track's line only delays the hit). Evasions that keep the footprint [`EVADE_BOUND_MARGIN_M`] inside the map's
 //! bounds come first, then those that keep it inside the map, then the rest (a truck evaded
 //! off the map gets no path from the planner, but that is still better than being hit). The supervisor drives the clear one with the larger clearance to the tracks
 //! (vRef ±`evade_speed_mps`, its curvature demand, mode [`ActuationMode::SupervisorEvade`]). It
@@ -592,10 +594,13 @@ impl Supervisor {
             return None;
         };
         // An evasion under way keeps its direction and curvature; a new one tries back, then
-        // forward, straight, and the four arcs when neither is clear inside the map. Ranked by
-        // the map's bounds first (keeps `EVADE_BOUND_MARGIN_M`; keeps the footprint inside the
-        // map; leaves it: the planner has no path from there, but a collision is worse), then
-        // by the clearance to the tracks.
+        // forward, straight, and the four arcs when neither is clear inside the map and out of
+        // the tracks' way where it ends. Ranked by the map's bounds (keeps
+        // `EVADE_BOUND_MARGIN_M`; keeps the footprint inside the map; leaves it: the planner has
+        // no path from there, but a collision is worse), then by where it ends (out of every
+        // track's way for another look-ahead first; an evasion under way goes on while its
+        // stop would be threatened, so this only orders them), then by the clearance to the
+        // tracks.
         let k = self.kappa_max;
         let under_way = [(self.evading, self.evade_kappa)];
         let straight = [(-1.0, 0.0), (1.0, 0.0)];
@@ -717,9 +722,11 @@ impl Supervisor {
     }
 
     /// The smallest margin-reduced clearance to the tracks along the evasion in direction `dir`
-    /// (+1 forward, −1 back) with curvature demand `kappa`, with its tier by the map's bounds
+    /// (+1 forward, −1 back) with curvature demand `kappa`, with its tier: by the map's bounds
     /// (0: keeps [`EVADE_BOUND_MARGIN_M`], or no less than where the truck is; 1: keeps
-    /// [`EVADE_BOUND_INSIDE_M`]; 2: the rest, out to leaving the map), or `Err` when it hits anything:
+    /// [`EVADE_BOUND_INSIDE_M`]; 2: the rest, out to leaving the map) times two, plus one when
+    /// a track runs into the truck stopping or standing where the evasion ends within another
+    /// look-ahead; or `Err` when it hits anything:
     /// tracks at their predicted place along the nominal motion, static obstacles and
     /// candidates anywhere on it up to where a comfort stop at the end of the look-ahead would
     /// end. `Err` holds the time of the first hit (0 for a static one: never the lesser harm).
@@ -798,6 +805,7 @@ impl Supervisor {
         let s_end = s_look + ve * self.lag_s + ve * ve / (2.0 * self.p.comfort_decel_mps2);
         let mut s = s_look;
         let mut t = look;
+        let mut ends_clear = true;
         while s <= s_end + 0.25 {
             let dt = 0.25 / ve.max(0.1);
             t += dt;
@@ -805,16 +813,29 @@ impl Supervisor {
             s += 0.25;
             let pose = Sample::new(0.0, s, x, y, psi);
             b_min = b_min.min(self.bound_clearance(&pose, psi));
-            for o in self
-                .near
-                .iter()
-                .filter(|o| o.kind != SupervisorReason::Moving)
-            {
-                if Self::is_hit(self.clearance(&pose, 0.0, o), o.c0) {
-                    return Err(0.0);
+            for o in &self.near {
+                let moving = o.kind == SupervisorReason::Moving;
+                if Self::is_hit(self.clearance(&pose, if moving { t } else { 0.0 }, o), o.c0) {
+                    if !moving {
+                        return Err(0.0);
+                    }
+                    ends_clear = false;
                 }
             }
         }
+        // Where it then stands: clear of the tracks for another look-ahead? (A faster track
+        // running the same way catches a truck that flees along its line; such an evasion
+        // ranks after every one that ends out of the track's way.)
+        let end = Sample::new(0.0, s, x, y, psi);
+        let stand_steps = (look / SAMPLE_S).ceil() as usize;
+        let ends_clear = ends_clear
+            && (0..=stand_steps).all(|k| {
+                let tk = t + k as f64 * SAMPLE_S;
+                self.near
+                    .iter()
+                    .filter(|o| o.kind == SupervisorReason::Moving)
+                    .all(|o| !Self::is_hit(self.clearance(&end, tk, o), o.c0))
+            });
         let tier = if b_min >= EVADE_BOUND_MARGIN_M.min(b0 - 0.02) {
             0
         } else if b_min >= EVADE_BOUND_INSIDE_M.min(b0 - 0.02) {
@@ -822,7 +843,7 @@ impl Supervisor {
         } else {
             2
         };
-        Ok((min_c, tier))
+        Ok((min_c, 2 * tier + u8::from(!ends_clear)))
     }
 
     /// Clearance of sample `k`'s footprint (at time `t` for tracks) to obstacle `o`, minus the
