@@ -14,7 +14,11 @@ pub mod alloc_count;
 pub mod bus;
 pub mod can;
 pub mod geometry;
+#[cfg(feature = "std")]
+pub mod latency;
 pub mod msg;
+#[cfg(feature = "bus")]
+pub mod pool_service;
 #[cfg(feature = "bus")]
 pub mod process;
 
