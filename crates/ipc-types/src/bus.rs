@@ -5,8 +5,19 @@
 //! its own. Services are created with `enable_safe_overflow(false)` and publishers with
 //! [`BackpressureStrategy::RetryUntilDelivered`]: in lockstep a slow subscriber (the recorder)
 //! holds the publisher back instead of losing a message.
+//!
+//! The service type is [`crate::pool_service::Service`] (`ipc::Service` with a fixed pool behind
+//! its per-sample shared state), so sending and receiving allocate nothing once connected.
+//!
+//! Topics on which a process blocks ([`Topic::wakes`]) also have an event service: the
+//! publisher notifies after each send and a subscriber waits on its listener
+//! ([`Inbox::recv_timeout`]), so a process that waits for a message sleeps in the kernel instead
+//! of polling.
 
+use crate::pool_service::Service as S;
 use core::time::Duration;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -34,6 +45,8 @@ pub enum Topic {
     PlannerTiming,
     /// Raw CAN frames: the virtual bus where SocketCAN is absent.
     CanBus,
+    /// [`crate::PlantTiming`], plant-sim → evaluation (wall clock).
+    PlantTiming,
 }
 
 impl Topic {
@@ -49,7 +62,18 @@ impl Topic {
             Topic::ControllerTiming => "controller_timing",
             Topic::PlannerTiming => "planner_timing",
             Topic::CanBus => "can_bus",
+            Topic::PlantTiming => "plant_timing",
         }
+    }
+
+    /// True for the topics a process blocks on (the controller on sensors and paths, the plant
+    /// on actuation and the CAN bus, the planner on requests): their publishers notify after
+    /// every send. The diagnostics topics are read only by the recorder, which polls.
+    pub const fn wakes(self) -> bool {
+        matches!(
+            self,
+            Topic::Sensors | Topic::Actuation | Topic::PlanRequest | Topic::Path | Topic::CanBus
+        )
     }
 }
 
@@ -82,13 +106,15 @@ fn err(what: &str, e: impl core::fmt::Debug) -> BusError {
 }
 
 /// A publisher of `T` on one topic.
-pub type Pub<T> = Publisher<ipc::Service, T, ()>;
+pub type Pub<T> = Publisher<S, T, ()>;
 /// A subscriber of `T` on one topic.
-pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
+pub type Sub<T> = Subscriber<S, T, ()>;
+type PubSubFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<S>;
 
 /// A process's connection to the system.
 pub struct Bus {
-    node: Node<ipc::Service>,
+    node: Node<S>,
     run_id: String,
 }
 
@@ -102,8 +128,8 @@ impl core::fmt::Debug for Bus {
 /// returns how many nodes it cleaned.
 pub fn cleanup_dead_nodes() -> usize {
     let mut cleaned = 0;
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
-        if let NodeState::<ipc::Service>::Dead(view) = state {
+    let _ = Node::<S>::list(Config::global_config(), |state| {
+        if let NodeState::<S>::Dead(view) = state {
             if view.try_remove_stale_resources().is_ok() {
                 cleaned += 1;
             }
@@ -126,7 +152,7 @@ impl Bus {
             .name(&name)
             // Our processes handle their own signals: the launcher forwards termination.
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .create::<S>()
             .map_err(|e| err("create node", e))?;
         Ok(Self {
             node,
@@ -142,10 +168,7 @@ impl Bus {
     fn service<T: core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         topic: Topic,
-    ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-        BusError,
-    > {
+    ) -> Result<PubSubFactory<T>, BusError> {
         let name: ServiceName = format!("truck/{}/{}", self.run_id, topic.name())
             .as_str()
             .try_into()
@@ -163,6 +186,26 @@ impl Bus {
             .map_err(|e| err(&format!("open service {}", topic.name()), e))
     }
 
+    /// The event service beside `topic` (only for [`Topic::wakes`]).
+    fn wake_service(&self, topic: Topic) -> Result<Option<EventFactory>, BusError> {
+        if !topic.wakes() {
+            return Ok(None);
+        }
+        let name: ServiceName = format!("truck/{}/{}/wake", self.run_id, topic.name())
+            .as_str()
+            .try_into()
+            .map_err(|e| err("service name", e))?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(4)
+            .max_listeners(8)
+            .max_nodes(16)
+            .open_or_create()
+            .map(Some)
+            .map_err(|e| err(&format!("open event service {}", topic.name()), e))
+    }
+
     /// A publisher on `topic`, and a handle that reports its subscriber count.
     pub fn publisher<T: core::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
@@ -175,8 +218,17 @@ impl Bus {
             .max_loaned_samples(2)
             .create()
             .map_err(|e| err(&format!("publisher {}", topic.name()), e))?;
+        let notifier = match self.wake_service(topic)? {
+            Some(ev) => Some(
+                ev.notifier_builder()
+                    .create()
+                    .map_err(|e| err(&format!("notifier {}", topic.name()), e))?,
+            ),
+            None => None,
+        };
         Ok(Outbox {
             publisher,
+            notifier,
             service,
             topic,
         })
@@ -193,15 +245,24 @@ impl Bus {
             .buffer_size(topic.queue_depth())
             .create()
             .map_err(|e| err(&format!("subscriber {}", topic.name()), e))?;
+        let listener = match self.wake_service(topic)? {
+            Some(ev) => Some(
+                ev.listener_builder()
+                    .create()
+                    .map_err(|e| err(&format!("listener {}", topic.name()), e))?,
+            ),
+            None => None,
+        };
         Ok(Inbox {
             subscriber,
+            listener,
             service,
             topic,
         })
     }
 }
 
-/// Polls `count` every millisecond until it reaches `n`; an error naming the `port` kind and the
+/// Polls `count` every 2 ms until it reaches `n` (start-up only); an error naming the `port` kind and the
 /// topic after `timeout`.
 fn wait_for_count(
     topic: Topic,
@@ -219,33 +280,45 @@ fn wait_for_count(
                 count()
             )));
         }
-        std::thread::sleep(Duration::from_millis(1));
+        std::thread::sleep(Duration::from_millis(2));
     }
     Ok(())
 }
 
-/// A publisher and its service.
+/// A publisher and its service (and, on a [`Topic::wakes`] topic, its notifier).
 pub struct Outbox<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> {
     publisher: Pub<T>,
-    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    notifier: Option<Notifier<S>>,
+    service: PubSubFactory<T>,
     topic: Topic,
 }
 
 impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
-    /// Copies `msg` into a shared-memory sample and delivers it to every subscriber.
+    /// Copies `msg` into a shared-memory sample, delivers it to every subscriber and wakes the
+    /// ones that wait.
     pub fn send(&self, msg: &T) -> Result<(), SendFailed> {
         let sample = self.publisher.loan_uninit().map_err(|_| SendFailed)?;
         let sample = sample.write_payload(*msg);
-        sample.send().map(|_| ()).map_err(|_| SendFailed)
+        sample.send().map_err(|_| SendFailed)?;
+        if let Some(n) = &self.notifier {
+            // A lost wake-up only delays a waiter to its timeout; the sample is delivered.
+            let _ = n.notify();
+        }
+        Ok(())
     }
 
-    /// Connects to every subscriber there is now. iceoryx2 otherwise does it (and allocates
-    /// for it) on the first send after a subscriber appears, which for a publisher that sends
-    /// rarely falls long after init.
+    /// Connects to every subscriber (and listener) there is now. iceoryx2 otherwise does it
+    /// (and allocates for it) on the first send after a subscriber appears, which for a
+    /// publisher that sends rarely falls long after init.
     pub fn connect(&self) -> Result<(), BusError> {
         self.publisher
             .update_connections()
-            .map_err(|e| err(&format!("connect {}", self.topic.name()), e))
+            .map_err(|e| err(&format!("connect {}", self.topic.name()), e))?;
+        if let Some(n) = &self.notifier {
+            n.update_connections()
+                .map_err(|e| err(&format!("connect notifier {}", self.topic.name()), e))?;
+        }
+        Ok(())
     }
 
     /// Subscribers connected now.
@@ -263,10 +336,11 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SendFailed;
 
-/// A subscriber and its service.
+/// A subscriber and its service (and, on a [`Topic::wakes`] topic, its listener).
 pub struct Inbox<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> {
     subscriber: Sub<T>,
-    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    listener: Option<Listener<S>>,
+    service: PubSubFactory<T>,
     topic: Topic,
 }
 
@@ -293,22 +367,34 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         }
     }
 
-    /// Waits for the next message up to `timeout`, polling with short sleeps.
+    /// Waits for the next message up to `timeout`. On a [`Topic::wakes`] topic the thread
+    /// sleeps on the topic's listener until a publisher notifies (each send does, after the
+    /// sample is delivered, so a sample never waits for a wake-up that came before it); on the
+    /// others it polls every millisecond. Returns early (false) once SIGINT or SIGTERM arrived.
     pub fn recv_timeout(&self, out: &mut T, timeout: Duration) -> Result<bool, RecvFailed> {
         let t0 = Instant::now();
-        let mut spins = 0u32;
         loop {
             if self.recv_into(out)? {
                 return Ok(true);
             }
-            if t0.elapsed() > timeout {
+            let elapsed = t0.elapsed();
+            if elapsed >= timeout || crate::process::terminate_requested() {
                 return Ok(false);
             }
-            spins += 1;
-            if spins < 200 {
-                std::thread::yield_now();
-            } else {
-                std::thread::sleep(Duration::from_micros(50));
+            let left = timeout - elapsed;
+            match &self.listener {
+                Some(l) => {
+                    if l.timed_wait(|_| {}, left).is_err() {
+                        // A signal interrupts the wait: SIGINT/SIGTERM end it, others retry.
+                        if crate::process::terminate_requested() {
+                            return Ok(false);
+                        }
+                        if self.subscriber.has_samples().is_err() {
+                            return Err(RecvFailed);
+                        }
+                    }
+                }
+                None => std::thread::sleep(left.min(Duration::from_millis(1))),
             }
         }
     }

@@ -8,8 +8,8 @@
 //! - [`PathMsg`]: planner → controller, exactly one answer to every request.
 //! - [`ControllerState`]: controller → evaluation, one per tick (estimate, map, tracks).
 //! - [`Truth`]: plant-sim → evaluation only; the controller and the planner never read it.
-//! - [`ControllerTiming`] / [`PlannerTiming`]: wall-clock diagnostics, kept out of the
-//!   deterministic message log.
+//! - [`ControllerTiming`] / [`PlannerTiming`] / [`PlantTiming`]: wall-clock diagnostics, kept
+//!   out of the deterministic message log.
 
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 
 /// Protocol version written in every [`Header`]; bumped when a message layout changes.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Inertial samples per [`SensorFrame`] (IMU at 100 Hz against a 50 Hz tick needs 2).
 pub const MAX_IMU_PER_FRAME: usize = 8;
 /// Wheel-speed samples per [`SensorFrame`].
@@ -829,10 +829,14 @@ pub struct ControllerTiming {
     pub deadline_misses: u64,
     /// Heap allocations in the controller process since the end of init.
     pub allocations_after_init: u64,
-    /// Samples the controller published since the end of init (iceoryx2 0.10 allocates one
-    /// 48-byte shared-state `Arc` per loaned sample, so this is the dependency's share of
-    /// `allocations_after_init`).
+    /// Samples the controller published since the end of init.
     pub samples_published: u64,
+    /// Blocks the controller process took from its iceoryx2 pool since the end of init
+    /// (`pool_service`: one per loaned sample, in static memory, not the heap).
+    pub pool_takes_after_init: u64,
+    /// Realtime: how late this tick's wake-up was against its absolute deadline [ns]
+    /// (0 in lockstep, which has no deadline).
+    pub wakeup_latency_ns: u64,
     /// Wall time of the MPC's QP build this tick [ns] (0 with the baseline controller).
     pub qp_build_ns: u64,
     /// Wall time of the MPC's QP solve this tick [ns] (0 on ticks without a solve).
@@ -846,6 +850,22 @@ pub struct ControllerTiming {
     pub mpc_select_ns: u64,
     /// Wall time of this tick's safety supervisor [ns].
     pub supervisor_ns: u64,
+}
+
+/// Plant-sim wall-clock diagnostics, one per period (not part of the deterministic log).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+pub struct PlantTiming {
+    /// `sim_time_ns` is the tick's time.
+    pub header: Header,
+    /// Plant tick.
+    pub tick: u64,
+    /// How late this period's wake-up was against its absolute deadline [ns].
+    pub wakeup_latency_ns: u64,
+    /// Wall time of this period's step (model, sensors, publishing) [ns].
+    pub step_ns: u64,
+    /// Heap allocations in the plant-sim process since the end of its first period.
+    pub allocations_after_init: u64,
 }
 
 /// Planner wall-clock diagnostics, one per answered request (not part of the deterministic log).
@@ -866,6 +886,11 @@ pub struct PlannerTiming {
     pub scp_build_ns: u64,
     /// Of `solve_ns`: clarabel's set-up and solves of the SCP's QPs [ns].
     pub scp_qp_ns: u64,
+    /// Heap allocations in the planner process since the end of its init (its solves may
+    /// allocate: clarabel, the search).
+    pub allocations_after_init: u64,
+    /// Of those, inside the solves (the rest fell between requests).
+    pub allocations_in_solves: u64,
 }
 
 // SAFETY: fieldless `repr(u32)` enums with the same layout in every process of this workspace;

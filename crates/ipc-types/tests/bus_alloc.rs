@@ -1,18 +1,20 @@
 //! What the iceoryx2 transport allocates per message after warm-up, counted under a counting
-//! global allocator. The controller's `allocations_after_init` in report.json is exactly one
-//! allocation per published sample; this test pins that figure to its cause, so a change in
-//! iceoryx2 (or in [`Outbox::send`]) shows up here rather than as an unexplained count.
+//! global allocator: nothing. The controller's `allocations_after_init` in report.json is 0;
+//! this test pins that figure to the publish/subscribe path itself (loan, send, notify, receive,
+//! and the wait on a listener), so a change in iceoryx2 (or in [`Outbox::send`]) shows up here
+//! rather than as an unexplained count.
 //!
-//! The cause (iceoryx2 0.10): `Publisher::loan_uninit` builds a `SampleMutUninit`, whose
+//! Why it is 0 (iceoryx2 0.10): `Publisher::loan_uninit` builds a `SampleMutUninit`, whose
 //! `ChunkMutSharedState::new` wraps the chunk's bookkeeping in the service's
 //! `ArcThreadSafetyPolicy`; for `ipc::Service` that is `SingleThreaded`, an `Rc::new` of 48
-//! bytes, freed when the sample is sent. Receiving allocates nothing. The policy is an
-//! associated type of the sealed `Service` trait, so it cannot be replaced from outside the
-//! crate; publish-subscribe has no loan that avoids it.
+//! bytes per loan. The bus uses `pool_service::Service`, whose policy takes a block of a fixed
+//! static pool instead: one pool take per loan, counted here separately, and no heap.
 
-use ipc_types::alloc_count::{counted, uncounted, CountingAlloc};
+use ipc_types::alloc_count::{counted, CountingAlloc};
 use ipc_types::bus::{Bus, Topic};
-use ipc_types::{Actuation, ControllerState};
+use ipc_types::pool_service;
+use ipc_types::{Actuation, ControllerState, ControllerTiming};
+use std::time::Duration;
 
 #[global_allocator]
 static A: CountingAlloc = CountingAlloc;
@@ -21,10 +23,13 @@ static A: CountingAlloc = CountingAlloc;
 /// would otherwise show up in the other's counts.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// 10 000 controller ticks' worth of traffic: three samples sent per tick (actuation, which
+/// wakes its listener, state and timing), each received, one of them through the listener
+/// wait of `recv_timeout`.
 #[test]
-fn one_allocation_per_sent_sample_none_per_received() {
+fn ten_thousand_ticks_of_publish_subscribe_allocate_nothing() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    const N: u64 = 2000;
+    const N: u64 = 10_000;
     let run = format!("busalloc{}", std::process::id());
     let bus = Bus::new(&run, "alloc-test").expect("iceoryx2 node");
     let act_out = bus
@@ -39,46 +44,83 @@ fn one_allocation_per_sent_sample_none_per_received() {
     let st_in = bus
         .subscriber::<ControllerState>(Topic::ControllerState)
         .expect("subscriber");
+    let tm_out = bus
+        .publisher::<ControllerTiming>(Topic::ControllerTiming)
+        .expect("publisher");
+    let tm_in = bus
+        .subscriber::<ControllerTiming>(Topic::ControllerTiming)
+        .expect("subscriber");
+    for o in [act_out.connect(), st_out.connect(), tm_out.connect()] {
+        o.expect("connect");
+    }
     let mut a = Actuation::default();
     let mut s = ControllerState::default();
-    // Warm-up: connections are set up on the first sends.
+    let mut t = ControllerTiming::default();
+    // Warm-up: the subscribers connect on their first receive.
     for _ in 0..10 {
         act_out.send(&a).expect("send");
         st_out.send(&s).expect("send");
+        tm_out.send(&t).expect("send");
         assert!(act_in.recv_into(&mut a).expect("recv"));
         assert!(st_in.recv_into(&mut s).expect("recv"));
+        assert!(tm_in.recv_into(&mut t).expect("recv"));
     }
 
-    let sends = counted(|| {
+    let takes0 = pool_service::stats().takes;
+    let mut got = 0u64;
+    let n = counted(|| {
         for k in 0..N {
             a.vref_mps = k as f64 * 0.01;
+            t.tick = k;
             act_out.send(&a).expect("send");
             st_out.send(&s).expect("send");
-            // Keep the queues short; receiving is counted separately below.
-            uncounted(|| {
-                assert!(act_in.recv_into(&mut a).expect("recv"));
-                assert!(st_in.recv_into(&mut s).expect("recv"));
-            });
-        }
-    });
-    assert_eq!(sends, 2 * N, "one allocation per loaned sample");
-
-    let mut got = 0u64;
-    let receives = counted(|| {
-        for _ in 0..N {
-            uncounted(|| {
-                act_out.send(&a).expect("send");
-                st_out.send(&s).expect("send");
-            });
-            got += u64::from(act_in.recv_into(&mut a).expect("recv"));
+            tm_out.send(&t).expect("send");
+            got += u64::from(
+                act_in
+                    .recv_timeout(&mut a, Duration::from_secs(5))
+                    .expect("recv"),
+            );
             got += u64::from(st_in.recv_into(&mut s).expect("recv"));
+            got += u64::from(tm_in.recv_into(&mut t).expect("recv"));
         }
     });
-    assert_eq!(got, 2 * N, "every sample arrives");
-    assert_eq!(
-        receives, 0,
-        "receiving copies out of shared memory without allocating"
-    );
+    let takes = pool_service::stats().takes - takes0;
+    assert_eq!(got, 3 * N, "every sample arrives");
+    assert_eq!(t.tick, N - 1);
+    assert_eq!(n, 0, "no heap allocation in {N} ticks");
+    assert_eq!(takes, 3 * N, "one pool block per loaned sample");
+    let st = pool_service::stats();
+    assert_eq!(st.exhausted, 0, "the pool never ran out");
+    assert!(st.in_use < pool_service::BLOCKS as u64 / 4, "{st:?}");
+}
+
+/// An empty topic with a listener: `recv_timeout` sleeps on it and returns false at the
+/// timeout, allocating nothing (the planner's idle wait).
+#[test]
+fn waiting_on_an_empty_topic_allocates_nothing() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = format!("buswait{}", std::process::id());
+    let bus = Bus::new(&run, "alloc-test").expect("iceoryx2 node");
+    let _out = bus
+        .publisher::<Actuation>(Topic::Actuation)
+        .expect("publisher");
+    let inbox = bus
+        .subscriber::<Actuation>(Topic::Actuation)
+        .expect("subscriber");
+    inbox
+        .wait_for_publishers(1, Duration::from_secs(5))
+        .expect("publisher");
+    let mut a = Actuation::default();
+    let mut got = true;
+    let n = counted(|| {
+        for _ in 0..5 {
+            got &= inbox
+                .recv_timeout(&mut a, Duration::from_millis(5))
+                .expect("recv");
+        }
+    });
+    assert!(!got, "nothing was sent");
+    assert_eq!(n, 0);
 }
 
 /// A port that meets a new peer allocates for the connection on its next send or receive;
@@ -88,7 +130,7 @@ fn one_allocation_per_sent_sample_none_per_received() {
 /// A port connects to the peers that exist when it is created, so each case below creates the
 /// port before its peer.
 #[test]
-fn connecting_in_init_leaves_one_allocation_per_first_send_and_none_per_first_receive() {
+fn connecting_in_init_leaves_no_allocation_on_the_first_send_or_receive() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let run = format!("busconn{}", std::process::id());
     let bus = Bus::new(&run, "alloc-test").expect("iceoryx2 node");
@@ -113,7 +155,11 @@ fn connecting_in_init_leaves_one_allocation_per_first_send_and_none_per_first_re
         .subscriber::<ControllerState>(Topic::ControllerState)
         .expect("subscriber");
     out.connect().expect("connect");
-    assert_eq!(counted(|| out.send(&s).expect("send")), 1, "the loan only");
+    assert_eq!(
+        counted(|| out.send(&s).expect("send")),
+        0,
+        "the loan is a pool take"
+    );
     assert!(st_in.recv_into(&mut s).expect("recv"));
 
     // Subscriber before publisher: its first receive connects, and allocates...

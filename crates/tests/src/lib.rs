@@ -117,23 +117,31 @@ pub fn clearance(r: &serde_json::Value, key: &str, present: bool) -> Option<f64>
     }
 }
 
-/// The controller process's own allocation count (`controller.allocations_after_init`, from its
-/// counting global allocator) is exactly its iceoryx2 loans (`allocations_iceoryx2_loans`, the
-/// samples it published), and both were counted: a run publishes at least two samples a tick,
-/// so a 0 means the count was lost, not that nothing allocated. `allocations_other`, which the
-/// launcher derives from the two, is not read.
-pub fn assert_controller_allocates_only_loans(r: &serde_json::Value) {
+/// The controller process allocates nothing after init (`controller.allocations_after_init`,
+/// from its counting global allocator: everything that reached the system allocator, iceoryx2
+/// included), and its iceoryx2 loans were served by the fixed pool
+/// (`controller.iceoryx2_pool_takes`, one per published sample, at least two a tick, so a 0
+/// there means the count was lost, not that nothing was published). The plant-sim process
+/// allocates nothing after its first period either (`plant.allocations_after_init`).
+pub fn assert_controller_allocates_nothing(r: &serde_json::Value) {
     let own = count(r, &["controller", "allocations_after_init"]);
-    let loans = count(r, &["controller", "allocations_iceoryx2_loans"]);
+    let takes = count(r, &["controller", "iceoryx2_pool_takes"]);
+    let published = count(r, &["controller", "samples_published"]);
     let ticks = count(r, &["controller", "ticks"]);
     assert!(
-        ticks > 100 && loans >= 2 * ticks,
-        "{}: {loans} iceoryx2 loans in {ticks} ticks",
+        ticks > 100 && published >= 2 * ticks && takes == published,
+        "{}: {takes} pool takes and {published} samples in {ticks} ticks",
         r["scenario"]
     );
     assert_eq!(
-        own, loans,
-        "{}: the controller allocated {own} times after init, {loans} of them iceoryx2 loans",
+        own, 0,
+        "{}: the controller allocated {own} times after init",
+        r["scenario"]
+    );
+    assert_eq!(
+        count(r, &["plant", "allocations_after_init"]),
+        0,
+        "{}: plant-sim allocated after init",
         r["scenario"]
     );
 }

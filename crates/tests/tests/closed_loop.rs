@@ -30,10 +30,9 @@ fn straight_scenario_reaches_the_goal_through_three_processes() {
     assert!(num(&r, &["goal_error", "speed_mps"]) < tol.speed_mps);
     assert_eq!(count(&r, &["collisions"]), 0);
     assert!(count(&r, &["controller", "ticks"]) > 100);
-    // Every allocation after init is one of iceoryx2's per-loan Rcs (see README,
-    // "Allocations"); the controller connects all its ports during init. Read from the
-    // controller's own count, not from the launcher's derived `allocations_other`.
-    assert_controller_allocates_only_loans(&r);
+    // Nothing after init, iceoryx2 included (see README, "Allocations"): the controller
+    // connects all its ports during init and its loans come from the fixed pool.
+    assert_controller_allocates_nothing(&r);
     assert!(out.join("trajectory.svg").exists());
     for t in [
         "sensors",

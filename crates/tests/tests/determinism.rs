@@ -4,8 +4,8 @@
 //! with the scenario's seed write byte-identical logs of every deterministic topic (each
 //! `log/*.bin` and `can.log`); a third run with another seed differs in its sensors, its
 //! commands and the truck's true motion. Each run's controller also reports its own allocation
-//! count, which must be exactly the iceoryx2 loans it made (the process-level counterpart of
-//! `alloc_controller_mpc`).
+//! count after init, which must be 0, iceoryx2 included, with every loan a take of the fixed
+//! pool (the process-level counterpart of `alloc_controller_mpc`).
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tests::*;
@@ -119,7 +119,7 @@ fn same_seed_same_bytes_other_seed_other_bytes_with_the_mpc() {
         for r in [&a, &b, &c] {
             assert_eq!(r.report["controller_kind"], "mpc", "{name}");
             assert_eq!(r.report["mode"], "lockstep", "{name}");
-            assert_controller_allocates_only_loans(&r.report);
+            assert_controller_allocates_nothing(&r.report);
         }
         // The planner planned: the logs hold the stages under test.
         let requests: Vec<ipc_types::msg::PlanRequest> =

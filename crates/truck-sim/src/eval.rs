@@ -7,7 +7,7 @@ use controller::path::TrackedPath;
 use ipc_types::geometry::wrap_angle;
 use ipc_types::{
     ControllerState, ControllerTiming, Outcome, PathMsg, PathStatus, PlanRequest, PlannerTiming,
-    SupervisorReason, Truth,
+    PlantTiming, SupervisorReason, Truth,
 };
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -57,6 +57,14 @@ pub struct RunRecord {
     pub step_ns: Vec<u64>,
     /// Last controller timing.
     pub last_timing: Option<ControllerTiming>,
+    /// Controller wake-up latencies against the absolute deadline, every tick (realtime) [ns].
+    pub wakeup_ns: Vec<u64>,
+    /// Plant-sim wake-up latencies, every period (realtime) [ns].
+    pub plant_wakeup_ns: Vec<u64>,
+    /// Last plant-sim timing.
+    pub last_plant_timing: Option<PlantTiming>,
+    /// Last planner timing.
+    pub last_planner_timing: Option<PlannerTiming>,
     /// Planner solve times [ns].
     pub solve_ns: Vec<u64>,
     /// Of those: search and warm start [ns].
@@ -178,17 +186,36 @@ impl RunRecord {
             self.mpc_select_ns.push(t.mpc_select_ns);
         }
         self.supervisor_ns.push(t.supervisor_ns);
+        self.wakeup_ns.push(t.wakeup_latency_ns);
         self.last_timing = Some(*t);
+    }
+
+    /// Takes one plant-sim timing message.
+    pub fn on_plant_timing(&mut self, t: &PlantTiming) {
+        self.plant_wakeup_ns.push(t.wakeup_latency_ns);
+        self.last_plant_timing = Some(*t);
     }
 
     /// Takes one planner timing message.
     pub fn on_planner_timing(&mut self, t: &PlannerTiming) {
+        self.last_planner_timing = Some(*t);
         if t.status == PathStatus::NewPath {
             self.solve_ns.push(t.solve_ns);
             self.search_ns.push(t.search_ns);
             self.scp_build_ns.push(t.scp_build_ns);
             self.scp_qp_ns.push(t.scp_qp_ns);
         }
+    }
+}
+
+/// `, wake-up p50 … µs, p99 … µs, max … µs` (realtime), nothing in lockstep.
+fn wakeup_text(p: &Option<Percentiles>) -> String {
+    match p {
+        Some(p) => format!(
+            ", wake-up p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+            p.p50, p.p99, p.max
+        ),
+        None => String::new(),
     }
 }
 
@@ -245,6 +272,8 @@ pub struct Report {
     pub controller: ControllerReport,
     /// Planner figures.
     pub planner: PlannerReport,
+    /// Plant-sim figures (its own process's wall clock and allocations).
+    pub plant: PlantReport,
     /// Estimator figures.
     pub estimator: EstimatorReport,
     /// Tracking of the planned path.
@@ -302,14 +331,17 @@ pub struct ControllerReport {
     pub step_us: Percentiles,
     /// Deadline misses (realtime).
     pub deadline_misses: u64,
-    /// Heap allocations in the controller process after init (all of them, dependencies too).
+    /// Wake-up latency against the absolute deadline, every tick [µs] (`null` in lockstep,
+    /// which has no deadline).
+    pub wakeup_latency_us: Option<Percentiles>,
+    /// Heap allocations in the controller process after init (all of them, dependencies too:
+    /// everything that reached the system allocator).
     pub allocations_after_init: u64,
-    /// Of those, one per sample published: iceoryx2 0.10 allocates a 48-byte shared-state
-    /// `Arc` in every `Publisher::loan_uninit`.
-    pub allocations_iceoryx2_loans: u64,
-    /// The rest: iceoryx2 connecting lazily to a peer's data segment on the first receive from
-    /// it (first tick, first path); the controller's own tick allocates nothing (tested).
-    pub allocations_other: u64,
+    /// Samples published after init (each an iceoryx2 loan).
+    pub samples_published: u64,
+    /// Blocks taken from the fixed, static iceoryx2 pool after init (`pool_service`; one per
+    /// loan, not the heap, so not in `allocations_after_init`).
+    pub iceoryx2_pool_takes: u64,
     /// Largest brake demand commanded [m/s²].
     pub max_brake_demand_mps2: f64,
     /// Largest lateral acceleration of the true trajectory, v² c [m/s²].
@@ -423,6 +455,22 @@ pub struct PlannerReport {
     pub scp_build_ms: SolvePercentiles,
     /// Of those: clarabel's set-up and solves [ms].
     pub scp_qp_ms: SolvePercentiles,
+    /// Heap allocations in the planner process after init, as of its last answer (the
+    /// planner may allocate: clarabel, the search).
+    pub allocations_after_init: u64,
+    /// Of those, inside the solves.
+    pub allocations_in_solves: u64,
+}
+
+/// Plant-sim figures.
+#[derive(Debug, Serialize)]
+pub struct PlantReport {
+    /// Periods reported.
+    pub periods: u64,
+    /// Wake-up latency against the absolute deadline, every period [µs] (`null` in lockstep).
+    pub wakeup_latency_us: Option<Percentiles>,
+    /// Heap allocations in the plant-sim process after its first period.
+    pub allocations_after_init: u64,
 }
 
 /// Solve-time figures [ms].
@@ -698,11 +746,12 @@ pub fn build_report(
                 .last_timing
                 .map(|t| t.allocations_after_init)
                 .unwrap_or(0),
-            allocations_iceoryx2_loans: rec.last_timing.map(|t| t.samples_published).unwrap_or(0),
-            allocations_other: rec
+            samples_published: rec.last_timing.map(|t| t.samples_published).unwrap_or(0),
+            iceoryx2_pool_takes: rec
                 .last_timing
-                .map(|t| t.allocations_after_init.saturating_sub(t.samples_published))
+                .map(|t| t.pool_takes_after_init)
                 .unwrap_or(0),
+            wakeup_latency_us: realtime.then(|| Percentiles::of_ns(&rec.wakeup_ns)),
             max_brake_demand_mps2: rec.max_brake_demand,
             max_lateral_accel_mps2: rec.max_lateral_accel,
             method_ticks: rec.method_ticks,
@@ -743,6 +792,19 @@ pub fn build_report(
             search_ms: SolvePercentiles::of_ns(&rec.search_ns),
             scp_build_ms: SolvePercentiles::of_ns(&rec.scp_build_ns),
             scp_qp_ms: SolvePercentiles::of_ns(&rec.scp_qp_ns),
+            allocations_after_init: rec
+                .last_planner_timing
+                .map_or(0, |t| t.allocations_after_init),
+            allocations_in_solves: rec
+                .last_planner_timing
+                .map_or(0, |t| t.allocations_in_solves),
+        },
+        plant: PlantReport {
+            periods: rec.plant_wakeup_ns.len() as u64,
+            wakeup_latency_us: realtime.then(|| Percentiles::of_ns(&rec.plant_wakeup_ns)),
+            allocations_after_init: rec
+                .last_plant_timing
+                .map_or(0, |t| t.allocations_after_init),
         },
         estimator: EstimatorReport {
             position_rmse_m: e.position_rmse_m,
@@ -823,16 +885,23 @@ pub fn summary(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "  controller {} ticks at {} Hz: step p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs | deadline misses {} | allocations after init {} ({} iceoryx2 loans, {} other)",
+        "  controller {} ticks at {} Hz: step p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs{} | deadline misses {} | allocations after init {} ({} iceoryx2 loans from the fixed pool)",
         r.controller.ticks,
         r.controller.rate_hz,
         r.controller.step_us.p50,
         r.controller.step_us.p99,
         r.controller.step_us.max,
+        wakeup_text(&r.controller.wakeup_latency_us),
         r.controller.deadline_misses,
         r.controller.allocations_after_init,
-        r.controller.allocations_iceoryx2_loans,
-        r.controller.allocations_other
+        r.controller.iceoryx2_pool_takes
+    );
+    let _ = writeln!(
+        s,
+        "  plant-sim: {} periods{} | allocations after init {}",
+        r.plant.periods,
+        wakeup_text(&r.plant.wakeup_latency_us),
+        r.plant.allocations_after_init
     );
     let c = &r.controller;
     let sr = &c.supervisor_reasons;

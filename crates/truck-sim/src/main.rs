@@ -10,7 +10,7 @@ use ipc_types::can::CanBusFrame;
 use ipc_types::process::{self, Args};
 use ipc_types::{
     Actuation, ControllerState, ControllerTiming, Outcome, PathMsg, PlanRequest, PlannerTiming,
-    SensorFrame, Truth,
+    PlantTiming, SensorFrame, Truth,
 };
 use plant_sim::can_io::CanOutput;
 mod campaign;
@@ -313,6 +313,7 @@ struct Recorder {
     truth: Inbox<Truth>,
     ctl_timing: Inbox<ControllerTiming>,
     plan_timing: Inbox<PlannerTiming>,
+    plant_timing: Inbox<PlantTiming>,
     logs: [TopicLog; 6],
     rec: RunRecord,
     can: CanOutput,
@@ -341,6 +342,7 @@ impl Recorder {
             truth: bus.subscriber(Topic::Truth).map_err(e)?,
             ctl_timing: bus.subscriber(Topic::ControllerTiming).map_err(e)?,
             plan_timing: bus.subscriber(Topic::PlannerTiming).map_err(e)?,
+            plant_timing: bus.subscriber(Topic::PlantTiming).map_err(e)?,
             logs: [
                 TopicLog::create(dir, Topic::Sensors).map_err(io)?,
                 TopicLog::create(dir, Topic::Actuation).map_err(io)?,
@@ -433,6 +435,10 @@ impl Recorder {
             self.rec.on_planner_timing(&t);
             n += 1;
         }
+        while let Some(t) = self.plant_timing.try_recv().map_err(gone)? {
+            self.rec.on_plant_timing(&t);
+            n += 1;
+        }
         Ok(n)
     }
 
@@ -473,7 +479,12 @@ fn spawn(
         .arg("--recorder")
         .args(extra)
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        // Its start line and summary (stdout) go into the same log as its stderr.
+        .stdout(
+            stderr
+                .try_clone()
+                .map_err(|e| format!("cannot share {name}.stderr.log: {e}"))?,
+        )
         .stderr(stderr);
     // Own process group: Ctrl-C reaches truck-sim only, which then stops the children in order.
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);

@@ -4,6 +4,8 @@
 use controller::alloc_count::{self, CountingAlloc};
 use controller::tick::{ControllerCore, TickOutput};
 use ipc_types::bus::{Bus, Topic};
+use ipc_types::latency::LatencyHistogram;
+use ipc_types::pool_service;
 use ipc_types::process::{self, Args};
 use ipc_types::{ControllerTiming, Header, PathMsg, SensorFrame, Source};
 use std::path::PathBuf;
@@ -34,6 +36,16 @@ OPTIONS:
     --controller K
                   override [controller] kind: mpc or pure_pursuit
     -h, --help    this text
+
+OUTPUT:
+    stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
+    summary (ticks, deadline misses, step and wake-up p50/p99/max, allocations after init and
+    iceoryx2 pool takes); stderr: a progress line about once a second, warnings, errors.
+
+EXIT CODES:
+    0   the run ended: plant-sim sent its end of run, or SIGINT/SIGTERM arrived
+    2   it could not start (bad arguments or scenario, a peer missing for 30 s) or the run
+        broke off (plant-sim silent for 30 s, the planner silent for 120 s, a service gone)
 ";
 
 fn main() {
@@ -59,6 +71,14 @@ fn run(args: &Args) -> Result<(), String> {
     let realtime = args.flag("realtime");
     let rec = usize::from(args.flag("recorder"));
     let run_id = args.value("run-id").unwrap_or("manual");
+    println!(
+        "controller: scenario {}, run id {run_id}, {} mode, {} controller at {} Hz; waiting for plant-sim and the planner{} (30 s each)",
+        loaded.scenario.name,
+        if realtime { "realtime" } else { "lockstep" },
+        loaded.params.controller.kind.as_str(),
+        loaded.params.controller.rate_hz,
+        if rec == 1 { " and the recorder" } else { "" },
+    );
     let bus = Bus::new(run_id, "controller").map_err(|e| e.to_string())?;
     let sensors = bus
         .subscriber::<SensorFrame>(Topic::Sensors)
@@ -119,30 +139,84 @@ fn run(args: &Args) -> Result<(), String> {
     let mut t = ControllerTiming::default();
     let mut deadline_misses = 0u64;
     let mut published = 0u64;
+    // Fixed histograms (no allocation per record) for the progress line and the summary.
+    let mut step_hist: Box<LatencyHistogram> = Box::default();
+    let mut wake_hist: Box<LatencyHistogram> = Box::default();
+    let mut wakeup_ns = 0u64;
+    let mut takes_at_init = pool_service::stats().takes;
+    let mut next_progress = process::monotonic_ns() + 1_000_000_000;
+    let mut sim_time_ns = 0u64;
+    let summary = |why: &str,
+                   sim_time_ns: u64,
+                   ticks: u64,
+                   misses: u64,
+                   step: &LatencyHistogram,
+                   wake: &LatencyHistogram,
+                   allocs: u64,
+                   takes: u64| {
+        let wake = if realtime {
+            format!("wake-up {}", wake.summary())
+        } else {
+            "wake-up n/a (lockstep)".into()
+        };
+        println!(
+            "controller: {why} after {ticks} ticks ({:.1} s sim): deadline misses {misses} | step {} | {wake} | allocations after init {allocs} (system allocator), iceoryx2 pool takes {takes}",
+            sim_time_ns as f64 * 1e-9,
+            step.summary()
+        );
+    };
     let alloc_trace = std::env::var_os("TRUCK_ALLOC_TRACE").is_some();
     // Init ends with the first tick: iceoryx2 connects its ports lazily on first use.
     let mut allocs_at_init = alloc_count::allocations();
     let mut first_tick = true;
+    let mut ticks = 0u64;
+    macro_rules! finish {
+        ($why:expr) => {{
+            summary(
+                $why,
+                sim_time_ns,
+                ticks,
+                deadline_misses,
+                &step_hist,
+                &wake_hist,
+                t.allocations_after_init,
+                t.pool_takes_after_init,
+            );
+            return Ok(());
+        }};
+    }
 
     // Realtime: the loop is phase-locked to the first frame, then runs on absolute deadlines.
     let mut next_wake = 0u64;
     loop {
         if process::terminate_requested() {
-            return Ok(());
+            finish!("terminated by a signal");
         }
         let got = if realtime {
             if next_wake != 0 {
                 process::sleep_until_ns(next_wake);
+                // How late this wake-up is against its absolute deadline, every period.
+                wakeup_ns = process::monotonic_ns().saturating_sub(next_wake);
+                wake_hist.record(wakeup_ns);
             }
-            let got = sensors
-                .recv_into(&mut frame)
-                .map_err(|_| "sensor service gone")?;
+            let got = if next_wake == 0 {
+                // Before the first frame: sleep on the sensor topic's listener.
+                sensors
+                    .recv_timeout(&mut frame, Duration::from_secs(30))
+                    .map_err(|_| "sensor service gone")?
+            } else {
+                sensors
+                    .recv_into(&mut frame)
+                    .map_err(|_| "sensor service gone")?
+            };
             if !got {
                 if next_wake == 0 {
-                    std::thread::sleep(Duration::from_micros(200));
-                } else {
-                    next_wake += period_ns;
+                    if process::terminate_requested() {
+                        continue;
+                    }
+                    return Err("no sensor frame for 30 s: plant-sim is gone".into());
                 }
+                next_wake += period_ns;
                 continue;
             }
             if next_wake == 0 {
@@ -157,10 +231,13 @@ fn run(args: &Args) -> Result<(), String> {
                 .map_err(|_| "sensor service gone")?
         };
         if !got {
+            if process::terminate_requested() {
+                continue;
+            }
             return Err("no sensor frame for 30 s: plant-sim is gone".into());
         }
         if frame.end_of_run {
-            return Ok(());
+            finish!("end of run");
         }
         while paths
             .recv_into(&mut path_buf)
@@ -178,6 +255,9 @@ fn run(args: &Args) -> Result<(), String> {
                     .recv_timeout(&mut path_buf, Duration::from_secs(120))
                     .map_err(|_| "path service gone")?;
                 if !ok {
+                    if process::terminate_requested() {
+                        finish!("terminated by a signal");
+                    }
                     return Err(format!("planner did not answer request {id} within 120 s"));
                 }
                 core.on_path(&path_buf);
@@ -206,6 +286,8 @@ fn run(args: &Args) -> Result<(), String> {
         t.deadline_misses = deadline_misses;
         t.allocations_after_init = alloc_count::allocations() - allocs_at_init;
         t.samples_published = published;
+        t.pool_takes_after_init = pool_service::stats().takes - takes_at_init;
+        t.wakeup_latency_ns = wakeup_ns;
         // 0 on ticks without a solve (pure pursuit, holding for a path, a stop before the QP):
         // the report counts only solved ticks.
         let m = core.mpc_output();
@@ -223,10 +305,48 @@ fn run(args: &Args) -> Result<(), String> {
         }
         timing.send(&t).map_err(|_| "timing send failed")?;
         published += 1;
+        ticks += 1;
+        sim_time_ns = frame.header.sim_time_ns;
+        step_hist.record(t.step_ns);
         if first_tick {
             first_tick = false;
             allocs_at_init = alloc_count::allocations();
+            takes_at_init = pool_service::stats().takes;
             published = 0;
         }
+        let now = process::monotonic_ns();
+        if now >= next_progress {
+            next_progress = now + 1_000_000_000;
+            progress(
+                ticks,
+                sim_time_ns,
+                deadline_misses,
+                &step_hist,
+                &wake_hist,
+                &t,
+            );
+        }
     }
+}
+
+/// One progress line on stderr (formatting numbers into the unbuffered stderr allocates
+/// nothing, so the line may come from the loop).
+fn progress(
+    ticks: u64,
+    sim_time_ns: u64,
+    misses: u64,
+    step: &LatencyHistogram,
+    wake: &LatencyHistogram,
+    t: &ControllerTiming,
+) {
+    let w = wake.summary();
+    eprintln!(
+        "controller: t = {:.1} s sim, {ticks} ticks | deadline misses {misses} | step p99 {:.0} µs | wake-up p99 {:.0} µs (max {:.0}) | allocations after init {}, pool takes {}",
+        sim_time_ns as f64 * 1e-9,
+        step.quantile_us(0.99),
+        w.p99_us,
+        w.max_us,
+        t.allocations_after_init,
+        t.pool_takes_after_init
+    );
 }

@@ -2,15 +2,20 @@
 //! per control tick and applies the controller's latest command. In lockstep it is the clock
 //! master and advances only when the controller has answered the current tick.
 
+use ipc_types::alloc_count::{self, CountingAlloc};
 use ipc_types::bus::{Bus, Inbox, Topic};
 use ipc_types::can::CanBusFrame;
+use ipc_types::latency::LatencyHistogram;
 use ipc_types::process::{self, Args};
-use ipc_types::{Actuation, Outcome, SensorFrame, Truth};
+use ipc_types::{Actuation, Header, Outcome, PlantTiming, SensorFrame, Source, Truth};
 use plant_sim::can_io::SocketCanBus;
 use plant_sim::ecu::Ecu;
 use plant_sim::Plant;
 use std::path::PathBuf;
 use std::time::Duration;
+
+#[global_allocator]
+static ALLOC: CountingAlloc = CountingAlloc;
 
 const HELP: &str = "\
 plant-sim — the truck plant simulator (truth, world, sensors, ECU side).
@@ -39,6 +44,17 @@ OPTIONS:
                   that truck-sim's CAN sender feeds
     --can IFACE   SocketCAN interface for --actuation can
     -h, --help    this text
+
+OUTPUT:
+    stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
+    summary (outcome, sim time, goal error, collisions, wake-up p50/p99/max in realtime,
+    allocations after init); stderr: a progress line about once a second, errors.
+
+EXIT CODES:
+    0   the run ended with an outcome (goal reached, timeout, collision, ...), or
+        SIGINT/SIGTERM arrived
+    2   it could not start (bad arguments or scenario, no controller for 30 s) or the
+        controller fell silent for 30 s in lockstep
 ";
 
 fn main() {
@@ -62,6 +78,13 @@ fn run(args: &Args) -> Result<(), String> {
     let realtime = args.flag("realtime");
     let rec = usize::from(args.flag("recorder"));
     let run_id = args.value("run-id").unwrap_or("manual");
+    println!(
+        "plant-sim: scenario {}, seed {}, run id {run_id}, {} mode; waiting for the controller{} (30 s)",
+        loaded.scenario.name,
+        loaded.scenario.seed,
+        if realtime { "realtime" } else { "lockstep" },
+        if rec == 1 { " and the recorder" } else { "" },
+    );
     let mut plant = Plant::new(&loaded.scenario, &loaded.params).map_err(|e| e.to_string())?;
     let bus = Bus::new(run_id, "plant-sim").map_err(|e| e.to_string())?;
     let sensors = bus
@@ -72,6 +95,9 @@ fn run(args: &Args) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let actuation = bus
         .subscriber::<Actuation>(Topic::Actuation)
+        .map_err(|e| e.to_string())?;
+    let timing = bus
+        .publisher::<PlantTiming>(Topic::PlantTiming)
         .map_err(|e| e.to_string())?;
     let mut can_in = match args.value("actuation") {
         None | Some("iceoryx2") => None,
@@ -84,6 +110,15 @@ fn run(args: &Args) -> Result<(), String> {
     truth_out
         .wait_for_subscribers(rec, Duration::from_secs(30))
         .map_err(|e| e.to_string())?;
+    timing
+        .wait_for_subscribers(rec, Duration::from_secs(30))
+        .map_err(|e| e.to_string())?;
+    for o in [sensors.connect(), truth_out.connect(), timing.connect()] {
+        o.map_err(|e| e.to_string())?;
+    }
+    actuation
+        .wait_for_publishers(1, Duration::from_secs(30))
+        .map_err(|e| format!("{e} (is the controller running?)"))?;
 
     let mut frame: Box<SensorFrame> = Box::default();
     let mut truth: Box<Truth> = Box::default();
@@ -107,14 +142,32 @@ fn run(args: &Args) -> Result<(), String> {
         }
     }
     let t_start = process::monotonic_ns();
+    let mut wake_hist: Box<LatencyHistogram> = Box::default();
+    let mut pt = PlantTiming::default();
+    let mut allocs_at_init = alloc_count::allocations();
+    let mut first = true;
+    let mut next_progress = t_start + 1_000_000_000;
+    // Realtime: sleep to the period's absolute deadline and measure how late the wake-up was.
+    let wake = |k: u64, pt: &mut PlantTiming| {
+        let deadline = t_start + (k + 1) * period;
+        process::sleep_until_ns(deadline);
+        pt.wakeup_latency_ns = process::monotonic_ns().saturating_sub(deadline);
+    };
     loop {
         if process::terminate_requested() {
+            summary(
+                &plant,
+                "terminated by a signal",
+                realtime,
+                &wake_hist,
+                allocs_at_init,
+            );
             return Ok(());
         }
         let k = plant.tick();
         let fresh = if let Some(c) = &mut can_in {
             if realtime {
-                process::sleep_until_ns(t_start + (k + 1) * period);
+                wake(k, &mut pt);
                 c.poll(plant.sim_time_ns(), Duration::ZERO)?;
             } else {
                 c.wait_tick(plant.sim_time_ns(), Duration::from_secs(30))?;
@@ -129,7 +182,7 @@ fn run(args: &Args) -> Result<(), String> {
                 .command(plant.sim_time_ns())
                 .map(|cc| cc.to_actuation(ipc_types::Header::default(), k))
         } else if realtime {
-            process::sleep_until_ns(t_start + (k + 1) * period);
+            wake(k, &mut pt);
             while actuation
                 .recv_into(&mut cmd)
                 .map_err(|_| "actuation service gone")?
@@ -140,16 +193,86 @@ fn run(args: &Args) -> Result<(), String> {
             latest.filter(|c| c.tick + 3 > k)
         } else {
             // Lockstep: wait for the answer to tick k.
-            Some(answer_to(&actuation, k, &mut cmd)?)
+            match answer_to(&actuation, k, &mut cmd) {
+                Ok(c) => Some(c),
+                Err(_) if process::terminate_requested() => continue,
+                Err(e) => return Err(e),
+            }
         };
+        let t0 = process::monotonic_ns();
         let outcome = plant.advance(fresh.as_ref(), &mut frame);
         plant.fill_truth(&mut truth);
         truth_out.send(&truth).map_err(|_| "truth send failed")?;
         sensors.send(&frame).map_err(|_| "sensor send failed")?;
+        if realtime {
+            wake_hist.record(pt.wakeup_latency_ns);
+        }
+        pt.header = Header::new(Source::PlantSim, k, frame.header.sim_time_ns);
+        pt.tick = k;
+        pt.step_ns = process::monotonic_ns() - t0;
+        pt.allocations_after_init = alloc_count::allocations() - allocs_at_init;
+        timing.send(&pt).map_err(|_| "timing send failed")?;
+        if first {
+            first = false;
+            allocs_at_init = alloc_count::allocations();
+        }
         if outcome != Outcome::Running {
+            summary(
+                &plant,
+                outcome.as_str(),
+                realtime,
+                &wake_hist,
+                allocs_at_init,
+            );
+            // Keep the sensor publisher until the controller has read the end of run and left
+            // (at most 2 s): in realtime it may still be a frame or two behind, and a publisher
+            // that disappears under a running subscriber makes it reconnect (and allocate).
+            let t_end = std::time::Instant::now();
+            while actuation.publishers() > 0 && t_end.elapsed() < Duration::from_secs(2) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
             return Ok(());
         }
+        let now = process::monotonic_ns();
+        if now >= next_progress {
+            next_progress = now + 1_000_000_000;
+            let s = plant.state();
+            let w = wake_hist.summary();
+            eprintln!(
+                "plant-sim: t = {:.1} s sim | x {:.1} y {:.1} v {:.1} m/s | {:.1} m to goal | wake-up p99 {:.0} µs (max {:.0}) | allocations after init {}",
+                plant.sim_time_ns() as f64 * 1e-9,
+                s.x,
+                s.y,
+                s.v,
+                plant.goal_error().position_m,
+                w.p99_us,
+                w.max_us,
+                pt.allocations_after_init
+            );
+        }
     }
+}
+
+/// The final line on stdout.
+fn summary(plant: &Plant, why: &str, realtime: bool, wake: &LatencyHistogram, allocs_at_init: u64) {
+    let allocs = alloc_count::allocations().saturating_sub(allocs_at_init);
+    let e = plant.goal_error();
+    let wake = if realtime {
+        format!("wake-up {}", wake.summary())
+    } else {
+        "wake-up n/a (lockstep)".into()
+    };
+    println!(
+        "plant-sim: {why} after {:.1} s sim ({} periods): goal error {:.2} m, {:.3} rad, {:.2} m/s | collisions {} ({} at fault) | {wake} | allocations after init {}",
+        plant.sim_time_ns() as f64 * 1e-9,
+        plant.tick(),
+        e.position_m,
+        e.heading_rad,
+        e.speed_mps,
+        plant.collisions(),
+        plant.collisions_at_fault(),
+        allocs
+    );
 }
 
 /// Waits (up to 30 s) for the controller's answer to tick `k`, skipping older answers.
