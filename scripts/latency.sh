@@ -1,0 +1,94 @@
+#!/bin/sh
+# Wake-up latency of the realtime loops beside cyclictest, in the same minutes.
+#
+#   scripts/latency.sh [SCENARIO.toml] [--out DIR]     # default: config/scenarios/one_obstacle.toml
+#   scripts/latency.sh --soak [--out DIR]              # the 10-minute soak (scripts/soak_10min.toml)
+#
+# Installs rt-tests (cyclictest) with apt-get when it is missing, starts cyclictest at the
+# controller's SCHED_FIFO priority ([controller.realtime] fifo_priority of config/controller.toml)
+# and period (the controller's rate, 50 Hz: 20 000 µs), runs `truck-sim run SCENARIO --realtime`
+# beside it, stops cyclictest when the run ends (so both cover the same minutes), and prints
+# p50 / p99 / max of the controller's and the plant's wake-up latency (report.json) next to
+# cyclictest's (its histogram). Needs a release build (cargo build --release) and, for
+# SCHED_FIFO and mlockall, root or CAP_SYS_NICE / CAP_IPC_LOCK; without them both run
+# SCHED_OTHER and the comparison still holds, at other figures.
+# Exit code: 0 when both ran, 1 when the run did not complete, 2 when something is missing.
+set -eu
+cd "$(dirname "$0")/.."
+
+scenario=config/scenarios/one_obstacle.toml
+out=""
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --soak) scenario=scripts/soak_10min.toml ;;
+        --out) out="$2"; shift ;;
+        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+        *) scenario="$1" ;;
+    esac
+    shift
+done
+name=$(basename "$scenario" .toml)
+[ -n "$out" ] || out="runs/latency_$name"
+bin=${CARGO_TARGET_DIR:-target}/release
+[ -x "$bin/truck-sim" ] || { echo "latency.sh: $bin/truck-sim missing: cargo build --release" >&2; exit 2; }
+
+if ! command -v cyclictest >/dev/null 2>&1; then
+    echo "latency.sh: installing rt-tests (cyclictest)" >&2
+    apt-get install -y rt-tests >/dev/null || { echo "latency.sh: apt-get install -y rt-tests failed" >&2; exit 2; }
+fi
+
+prio=$(sed -n '/^\[realtime\]/,/^\[/s/^fifo_priority *= *\([0-9]*\).*/\1/p' config/controller.toml)
+rate=$(sed -n 's/^rate_hz *= *\([0-9.]*\).*/\1/p' config/controller.toml | head -n 1)
+interval_us=$(awk -v r="$rate" 'BEGIN { printf "%d", 1e6 / r }')
+mkdir -p "$out"
+hist="$out/cyclictest.hist"
+
+# -m mlockall, -p priority, -i period, -h histogram up to 20 ms in 1 µs buckets, -q summary only.
+cyclictest -m -p "$prio" -i "$interval_us" -h 20000 -q >"$hist" 2>"$out/cyclictest.err" &
+cyc=$!
+status=0
+"$bin/truck-sim" run "$scenario" --realtime --out "$out" >"$out/summary.txt" 2>"$out/progress.log" || status=$?
+kill -INT "$cyc" 2>/dev/null || true
+wait "$cyc" || true
+cat "$out/summary.txt"
+
+python3 - "$out/report.json" "$hist" "$prio" "$interval_us" <<'EOF'
+import json, sys
+report, hist, prio, interval = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
+r = json.load(open(report))
+counts, overflow, cmax = [], 0, None
+for line in open(hist):
+    if line.startswith("# Max Latencies:"):
+        cmax = max(int(v) for v in line.split(":")[1].split())
+    elif line.startswith("# Histogram Overflows:"):
+        overflow = sum(int(v) for v in line.split(":")[1].split())
+    elif line[:1].isdigit():
+        us, *cs = line.split()
+        counts.append((int(us), sum(int(c) for c in cs)))
+n = sum(c for _, c in counts) + overflow
+def q(p):
+    rank, seen = max(1, -(-int(p * n * 1000) // 1000)), 0
+    for us, c in counts:
+        seen += c
+        if seen >= rank:
+            return us
+    return cmax
+rows = []
+for who, key in (("controller", r["controller"]), ("plant-sim", r["plant"])):
+    w = key.get("wakeup_latency_us")
+    if w:
+        rows.append((who, w["p50"], w["p99"], w["max"]))
+if n:
+    rows.append((f"cyclictest (-p {prio} -i {interval})", q(0.5), q(0.99), cmax))
+print(f"\nwake-up latency [µs], {r['scenario']}, {r['sim_time_s']:.1f} s sim, "
+      f"{r['controller']['ticks']} controller ticks, {n} cyclictest samples")
+print(f"{'':34} {'p50':>8} {'p99':>8} {'max':>8}")
+for who, p50, p99, mx in rows:
+    print(f"{who:34} {p50:8.0f} {p99:8.0f} {mx:8.0f}")
+c = r["controller"].get("wakeup_latency_us")
+if c and n and q(0.99):
+    print(f"controller p99 / cyclictest p99 = {c['p99'] / q(0.99):.2f} (target <= 1.2)")
+print(f"deadline misses {r['controller']['deadline_misses']}, controller allocations after init "
+      f"{r['controller']['allocations_after_init']}, plant-sim {r['plant']['allocations_after_init']}")
+EOF
+[ "$status" -eq 0 ] || exit 1
