@@ -3,6 +3,7 @@
 #
 #   scripts/latency.sh [SCENARIO.toml] [--out DIR]     # default: config/scenarios/one_obstacle.toml
 #   scripts/latency.sh --soak [--out DIR]              # the 10-minute soak (scripts/soak_10min.toml)
+#   scripts/latency.sh --by-hand [SCENARIO.toml]       # the three processes without truck-sim
 #
 # Installs rt-tests (cyclictest) with apt-get when it is missing, starts cyclictest at the
 # controller's SCHED_FIFO priority ([controller.realtime] fifo_priority of config/controller.toml)
@@ -11,18 +12,22 @@
 # p50 / p99 / max of the controller's and the plant's wake-up latency (report.json) next to
 # cyclictest's (its histogram). Needs a release build (cargo build --release) and, for
 # SCHED_FIFO and mlockall, root or CAP_SYS_NICE / CAP_IPC_LOCK; without them both run
-# SCHED_OTHER and the comparison still holds, at other figures.
+# SCHED_OTHER and the comparison still holds, at other figures. --by-hand starts planner,
+# controller and plant-sim directly (as in README "Each binary can be started by hand"), so no
+# recorder runs beside them, and reads the figures from their summaries.
 # Exit code: 0 when both ran, 1 when the run did not complete, 2 when something is missing.
 set -eu
 cd "$(dirname "$0")/.."
 
 scenario=config/scenarios/one_obstacle.toml
 out=""
+by_hand=0
 while [ $# -gt 0 ]; do
     case "$1" in
         --soak) scenario=scripts/soak_10min.toml ;;
+        --by-hand) by_hand=1 ;;
         --out) out="$2"; shift ;;
-        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
         *) scenario="$1" ;;
     esac
     shift
@@ -47,15 +52,44 @@ hist="$out/cyclictest.hist"
 cyclictest -m -p "$prio" -i "$interval_us" -h 20000 -q >"$hist" 2>"$out/cyclictest.err" &
 cyc=$!
 status=0
-"$bin/truck-sim" run "$scenario" --realtime --out "$out" >"$out/summary.txt" 2>"$out/progress.log" || status=$?
+if [ "$by_hand" -eq 1 ]; then
+    id="latency$$"
+    "$bin/planner" "$scenario" --run-id "$id" --realtime >"$out/planner.out" 2>"$out/planner.err" &
+    pl=$!
+    "$bin/controller" "$scenario" --run-id "$id" --realtime >"$out/controller.out" 2>"$out/controller.err" &
+    ct=$!
+    "$bin/plant-sim" "$scenario" --run-id "$id" --realtime >"$out/plant-sim.out" 2>"$out/plant-sim.err" || status=$?
+    wait "$ct" || status=$?
+    wait "$pl" || status=$?
+    tail -n 1 "$out/plant-sim.out" "$out/controller.out" "$out/planner.out" | tee "$out/summary.txt"
+else
+    "$bin/truck-sim" run "$scenario" --realtime --out "$out" >"$out/summary.txt" 2>"$out/progress.log" || status=$?
+    cat "$out/summary.txt"
+fi
 kill -INT "$cyc" 2>/dev/null || true
 wait "$cyc" || true
-cat "$out/summary.txt"
 
-python3 - "$out/report.json" "$hist" "$prio" "$interval_us" <<'EOF'
-import json, sys
-report, hist, prio, interval = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
-r = json.load(open(report))
+python3 - "$out" "$hist" "$prio" "$interval_us" "$by_hand" <<'EOF'
+import json, os, re, sys
+out, hist, prio, interval, by_hand = sys.argv[1:6]
+if by_hand == "1":
+    # The summaries of the processes started by hand.
+    def line(name):
+        return open(os.path.join(out, f"{name}.out")).read().strip().splitlines()[-1]
+    def wake(text):
+        m = re.search(r"wake-up p50 (\d+) µs, p99 (\d+) µs, max (\d+) µs", text)
+        return dict(zip(("p50", "p99", "max"), map(float, m.groups()))) if m else None
+    c, p = line("controller"), line("plant-sim")
+    num = lambda pat, text: int(re.search(pat, text).group(1))
+    r = {"scenario": os.path.basename(out) + " (by hand)",
+         "sim_time_s": float(re.search(r"\(([0-9.]+) s sim\)", c).group(1)),
+         "controller": {"wakeup_latency_us": wake(c), "ticks": num(r"after (\d+) ticks", c),
+                        "deadline_misses": num(r"deadline misses (\d+)", c),
+                        "allocations_after_init": num(r"allocations after init (\d+)", c)},
+         "plant": {"wakeup_latency_us": wake(p),
+                   "allocations_after_init": num(r"allocations after init (\d+)", p)}}
+else:
+    r = json.load(open(os.path.join(out, "report.json")))
 counts, overflow, cmax = [], 0, None
 for line in open(hist):
     if line.startswith("# Max Latencies:"):

@@ -404,6 +404,28 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         self.service.dynamic_config().number_of_publishers()
     }
 
+    /// Publishers on the topic whose process is still alive. A process that was killed leaves
+    /// its publisher registered until someone cleans up its dead node, which lists every node
+    /// of the machine (about 13 000 allocations here); this looks only at the service's
+    /// publishers and their process ids (signal 0), but iceoryx2's listing still allocates a
+    /// little (about 5 allocations), so it is for waits that already failed, not for a loop.
+    pub fn live_publishers(&self) -> usize {
+        let mut n = 0;
+        self.service.dynamic_config().list_publishers(|d| {
+            let alive = match d.node_id.pid::<S>() {
+                // SAFETY: signal 0 delivers nothing; it only checks that the process exists.
+                Ok(pid) => {
+                    let r = unsafe { libc::kill(pid.value(), 0) };
+                    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+                }
+                Err(_) => true,
+            };
+            n += usize::from(alive);
+            CallbackProgression::Continue
+        });
+        n
+    }
+
     /// Waits until at least `n` publishers exist on the topic, or `timeout` passes, then polls
     /// once so that the subscriber connects to them now: iceoryx2 sets up a connection (and
     /// allocates for it) on the first receive after a publisher appears, and a process that

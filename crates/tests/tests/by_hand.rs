@@ -10,6 +10,10 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 use tests::*;
 
+/// The tests run one after the other: two realtime runs and a lockstep one at once on a
+/// 2-core machine would measure each other.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn start(name: &str, dir: &Path, run_id: &str, scenario_file: &Path) -> Child {
     let out = File::create(dir.join(format!("{name}.out"))).unwrap();
     let err = File::create(dir.join(format!("{name}.err"))).unwrap();
@@ -29,6 +33,7 @@ fn text(dir: &Path, name: &str, ext: &str) -> String {
 
 #[test]
 fn three_processes_started_by_hand_end_on_their_own_with_their_summaries() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = out_dir("by-hand");
     std::fs::create_dir_all(&dir).unwrap();
     let run_id = format!("byhand{}", std::process::id());
@@ -114,6 +119,7 @@ fn three_processes_started_by_hand_end_on_their_own_with_their_summaries() {
 /// deadline. Only the presence and consistency of the figures is checked, never their size.
 #[test]
 fn a_realtime_run_allocates_nothing_and_reports_wakeup_latency() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let out = out_dir("realtime-alloc");
     let o = truck_sim(
         &[
@@ -140,4 +146,74 @@ fn a_realtime_run_allocates_nothing_and_reports_wakeup_latency() {
         );
     }
     assert!(stdout.contains(", wake-up p50 "), "{stdout}");
+}
+
+/// Started by hand in realtime, the controller is killed mid-run: the planner notices within
+/// its one-second idle check and ends with exit code 0 and its summary, plant-sim ends with
+/// exit code 2 ("the controller is gone") instead of driving on to the scenario's duration, and
+/// no process of the run is left.
+#[test]
+fn a_killed_controller_takes_the_planner_and_plant_sim_with_it() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = out_dir("by-hand-kill");
+    std::fs::create_dir_all(&dir).unwrap();
+    let run_id = format!("byhandkill{}", std::process::id());
+    let file = scenario("straight");
+    let start_rt = |name: &str| {
+        let out = File::create(dir.join(format!("{name}.out"))).unwrap();
+        let err = File::create(dir.join(format!("{name}.err"))).unwrap();
+        Command::new(bin_dir().join(name))
+            .arg(&file)
+            .args(["--run-id", &run_id, "--realtime"])
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {name}: {e}"))
+    };
+    let mut planner = start_rt("planner");
+    let mut controller = start_rt("controller");
+    let mut plant = start_rt("plant-sim");
+    // Wait until the controller has ticked (its first progress line), then kill it.
+    let t0 = Instant::now();
+    while !text(&dir, "controller", "err").contains("controller: t = ") {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the controller never ticked: {}",
+            text(&dir, "controller", "err")
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    controller.kill().unwrap();
+    controller.wait().unwrap();
+    let wait = |c: &mut Child, name: &str| -> ExitStatus {
+        let t1 = Instant::now();
+        loop {
+            if let Some(s) = c.try_wait().unwrap() {
+                return s;
+            }
+            if t1.elapsed() > Duration::from_secs(30) {
+                let _ = c.kill();
+                panic!(
+                    "{name} outlived the controller: {}",
+                    text(&dir, name, "out")
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let ps = wait(&mut planner, "planner");
+    let ss = wait(&mut plant, "plant-sim");
+    let pout = text(&dir, "planner", "out");
+    assert_eq!(ps.code(), Some(0), "{pout}");
+    assert!(
+        pout.lines()
+            .last()
+            .unwrap_or_default()
+            .starts_with("planner: the controller is gone after"),
+        "{pout}"
+    );
+    let serr = text(&dir, "plant-sim", "err");
+    assert_eq!(ss.code(), Some(2), "{serr}");
+    assert!(serr.contains("the controller is gone"), "{serr}");
 }

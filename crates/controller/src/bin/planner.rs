@@ -3,7 +3,7 @@
 
 use controller::alloc_count::{self, CountingAlloc};
 use controller::planner::HighLevelPlanner;
-use ipc_types::bus::{self, Bus, Topic};
+use ipc_types::bus::{Bus, Topic};
 use ipc_types::process::{self, Args};
 use ipc_types::{Header, PathMsg, PathStatus, PlanRequest, PlannerTiming, Source};
 use std::path::PathBuf;
@@ -33,9 +33,8 @@ OPTIONS:
     -h, --help    this text
 
 Between requests it sleeps on the request topic's iceoryx2 listener; once a second without a
-request it checks that the controller is still there and exits when the controller's request
-publisher is gone (a crashed controller's is removed by the dead-node clean-up it runs every
-5 s while idle).
+request it checks that the controller is still there and exits when no live process publishes
+requests any more (the controller ended, or was killed).
 
 OUTPUT:
     stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
@@ -93,7 +92,6 @@ fn run(args: &Args) -> Result<(), String> {
         ..Stats::default()
     };
     let mut next_progress = process::monotonic_ns() + 1_000_000_000;
-    let mut idle_s = 0u64;
     let mut current: Box<PathMsg> = Box::default();
     let mut have_current = false;
     let mut req: Box<PlanRequest> = Box::default();
@@ -117,19 +115,14 @@ fn run(args: &Args) -> Result<(), String> {
                 continue;
             }
             // A second without a request: is the controller still there? One that ended
-            // removed its request publisher; a crashed one leaves it registered until its dead
-            // node is cleaned up, which lists every node (and allocates), so only every 5 s.
-            idle_s += 1;
-            if idle_s.is_multiple_of(5) {
-                bus::cleanup_dead_nodes();
-            }
-            if requests.publishers() == 0 {
+            // removed its request publisher; a killed one left it registered, but its process
+            // is gone.
+            if requests.live_publishers() == 0 {
                 stats.summary("the controller is gone");
                 return Ok(());
             }
             continue;
         }
-        idle_s = 0;
         let t0 = process::monotonic_ns();
         let a0 = alloc_count::allocations();
         *out = PathMsg::default();

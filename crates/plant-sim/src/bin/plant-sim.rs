@@ -53,8 +53,9 @@ OUTPUT:
 EXIT CODES:
     0   the run ended with an outcome (goal reached, timeout, collision, ...), or
         SIGINT/SIGTERM arrived
-    2   it could not start (bad arguments or scenario, no controller for 30 s) or the
-        controller fell silent for 30 s in lockstep
+    2   it could not start (bad arguments or scenario, no controller for 30 s), or the
+        controller is gone before the run ended (its process died: noticed within about
+        1 s; in lockstep also when it fell silent for 30 s)
 ";
 
 fn main() {
@@ -236,6 +237,17 @@ fn run(args: &Args) -> Result<(), String> {
         let now = process::monotonic_ns();
         if now >= next_progress {
             next_progress = now + 1_000_000_000;
+            // Only once the commands have gone stale: listing the publishers allocates.
+            if realtime && can_in.is_none() && fresh.is_none() && actuation.live_publishers() == 0 {
+                summary(
+                    &plant,
+                    "the controller is gone",
+                    realtime,
+                    &wake_hist,
+                    allocs_at_init,
+                );
+                return Err("the controller is gone (no live actuation publisher)".into());
+            }
             let s = plant.state();
             let w = wake_hist.summary();
             eprintln!(
@@ -281,14 +293,25 @@ fn answer_to(
     k: u64,
     cmd: &mut Actuation,
 ) -> Result<Actuation, String> {
+    let t0 = std::time::Instant::now();
     loop {
+        // In slices of a second, to notice a controller that is gone (killed) without waiting
+        // out the 30 s.
         let ok = actuation
-            .recv_timeout(cmd, Duration::from_secs(30))
+            .recv_timeout(cmd, Duration::from_secs(1))
             .map_err(|_| "actuation service gone")?;
         if !ok {
-            return Err(format!(
-                "no actuation for tick {k} within 30 s: is the controller running?"
-            ));
+            if actuation.live_publishers() == 0 {
+                return Err(format!(
+                    "the controller is gone (no live actuation publisher) at tick {k}"
+                ));
+            }
+            if t0.elapsed() >= Duration::from_secs(30) || process::terminate_requested() {
+                return Err(format!(
+                    "no actuation for tick {k} within 30 s: is the controller running?"
+                ));
+            }
+            continue;
         }
         if cmd.tick == k {
             return Ok(*cmd);
