@@ -399,6 +399,11 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         }
     }
 
+    /// True when a message is waiting (it stays queued).
+    pub fn has_pending(&self) -> Result<bool, RecvFailed> {
+        self.subscriber.has_samples().map_err(|_| RecvFailed)
+    }
+
     /// Publishers on the topic now.
     pub fn publishers(&self) -> usize {
         self.service.dynamic_config().number_of_publishers()

@@ -217,3 +217,77 @@ fn a_killed_controller_takes_the_planner_and_plant_sim_with_it() {
     assert_eq!(ss.code(), Some(2), "{serr}");
     assert!(serr.contains("the controller is gone"), "{serr}");
 }
+
+/// Started by hand in realtime, plant-sim is stopped for 0.3 s (SIGSTOP, as a long preemption
+/// would) and then catches up with back-to-back periods; the controller handles the frames
+/// that queued up at once instead of one a period, so it does not stay behind (more than three
+/// frames behind, every command is stale to the ECU and the truck stands until the scenario's
+/// duration: `timeout` before this was fixed), and the run still reaches the goal.
+#[test]
+fn the_controller_catches_up_after_plant_sim_was_stopped() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = out_dir("by-hand-stall");
+    std::fs::create_dir_all(&dir).unwrap();
+    let run_id = format!("byhandstall{}", std::process::id());
+    let file = scenario("straight");
+    let start_rt = |name: &str| {
+        let out = File::create(dir.join(format!("{name}.out"))).unwrap();
+        let err = File::create(dir.join(format!("{name}.err"))).unwrap();
+        Command::new(bin_dir().join(name))
+            .arg(&file)
+            .args(["--run-id", &run_id, "--realtime"])
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {name}: {e}"))
+    };
+    let mut kids = [
+        start_rt("planner"),
+        start_rt("controller"),
+        start_rt("plant-sim"),
+    ];
+    let t0 = Instant::now();
+    while !text(&dir, "plant-sim", "err").contains("plant-sim: t = ") {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "plant-sim never ran"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let plant = kids[2].id() as i32;
+    // SAFETY: signals to our own child.
+    unsafe { libc::kill(plant, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(300));
+    unsafe { libc::kill(plant, libc::SIGCONT) };
+    for (k, name) in kids.iter_mut().zip(["planner", "controller", "plant-sim"]) {
+        let t1 = Instant::now();
+        let s = loop {
+            if let Some(s) = k.try_wait().unwrap() {
+                break s;
+            }
+            if t1.elapsed() > Duration::from_secs(120) {
+                let _ = k.kill();
+                panic!("{name} hung: {}", text(&dir, name, "out"));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert_eq!(s.code(), Some(0), "{name}: {}", text(&dir, name, "out"));
+    }
+    let plant_out = text(&dir, "plant-sim", "out");
+    assert!(
+        plant_out
+            .lines()
+            .last()
+            .unwrap_or_default()
+            .starts_with("plant-sim: goal_reached"),
+        "{plant_out}"
+    );
+    let ctl = text(&dir, "controller", "out");
+    let last = ctl.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("allocations after init 0 (system allocator)")
+            && !last.contains("| 0 frames handled late"),
+        "{ctl}"
+    );
+}

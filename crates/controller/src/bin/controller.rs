@@ -153,9 +153,13 @@ fn run(args: &Args) -> Result<(), String> {
                    step: &LatencyHistogram,
                    wake: &LatencyHistogram,
                    allocs: u64,
-                   takes: u64| {
+                   takes: u64,
+                   caught_up: u64| {
         let wake = if realtime {
-            format!("wake-up {}", wake.summary())
+            format!(
+                "wake-up {} | {caught_up} frames handled late, catching up",
+                wake.summary()
+            )
         } else {
             "wake-up n/a (lockstep)".into()
         };
@@ -170,6 +174,12 @@ fn run(args: &Args) -> Result<(), String> {
     let mut allocs_at_init = alloc_count::allocations();
     let mut first_tick = true;
     let mut ticks = 0u64;
+    // Realtime: frames queued behind the one just handled (plant-sim was late, then caught up
+    // with back-to-back periods) are handled at once, without sleeping, instead of one a
+    // period: otherwise the controller stays that many frames behind for good, and once it is
+    // more than three behind every command it sends is stale to the plant's ECU.
+    let mut catching_up = false;
+    let mut caught_up = 0u64;
     macro_rules! finish {
         ($why:expr) => {{
             summary(
@@ -181,6 +191,7 @@ fn run(args: &Args) -> Result<(), String> {
                 &wake_hist,
                 t.allocations_after_init,
                 t.pool_takes_after_init,
+                caught_up,
             );
             return Ok(());
         }};
@@ -193,7 +204,7 @@ fn run(args: &Args) -> Result<(), String> {
             finish!("terminated by a signal");
         }
         let got = if realtime {
-            if next_wake != 0 {
+            if next_wake != 0 && !catching_up {
                 process::sleep_until_ns(next_wake);
                 // How late this wake-up is against its absolute deadline, every period.
                 wakeup_ns = process::monotonic_ns().saturating_sub(next_wake);
@@ -221,7 +232,7 @@ fn run(args: &Args) -> Result<(), String> {
             }
             if next_wake == 0 {
                 next_wake = process::monotonic_ns() + period_ns;
-            } else {
+            } else if !catching_up {
                 next_wake += period_ns;
             }
             true
@@ -307,6 +318,10 @@ fn run(args: &Args) -> Result<(), String> {
         published += 1;
         ticks += 1;
         sim_time_ns = frame.header.sim_time_ns;
+        if realtime {
+            catching_up = sensors.has_pending().map_err(|_| "sensor service gone")?;
+            caught_up += u64::from(catching_up);
+        }
         step_hist.record(t.step_ns);
         if first_tick {
             first_tick = false;
