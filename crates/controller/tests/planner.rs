@@ -946,3 +946,41 @@ fn a_start_partly_off_the_map_gets_a_path_back_into_it() {
         );
     }
 }
+
+#[test]
+fn a_goal_a_mapped_obstacle_comes_within_the_margin_of_still_gets_a_path() {
+    // one_obstacle with an extra obstacle 0.6 m beside the goal's footprint: inside the
+    // planner's 1 m margin (as a mapped obstacle's estimated radius and centre may put it), not
+    // touching. The search runs with the margin the goal allows (before: GoalBlocked, no_path);
+    // the path keeps the acceptance clearance.
+    let l = load("one_obstacle");
+    let mut s = l.scenario.clone();
+    let fp = l.params.vehicle.footprint();
+    let (sn, cs) = s.goal.heading.sin_cos();
+    // Left of the goal's footprint centre, 0.6 m past its side.
+    let r = 1.0;
+    let d = fp.half_width_m + 0.6 + r;
+    let ahead = fp.centre_offset();
+    let (ox, oy) = (
+        s.goal.x + ahead * cs - d * sn,
+        s.goal.y + ahead * sn + d * cs,
+    );
+    let c = fp.circle_clearance(s.goal.x, s.goal.y, s.goal.heading, ox, oy, r);
+    assert!((c - 0.6).abs() < 1e-9, "clearance to the goal {c}");
+    s.static_obstacles.push(config::StaticObstacle {
+        x: ox,
+        y: oy,
+        radius: r,
+    });
+    let res = plan_offline(&s, &l.params).unwrap();
+    assert_eq!(
+        res.report.status,
+        PathStatus::NewPath,
+        "no path to a goal 0.6 m from an obstacle"
+    );
+    assert!(
+        res.report.min_clearance >= l.params.planner.accept_clearance_m - 1e-9,
+        "clearance {:.3}",
+        res.report.min_clearance
+    );
+}

@@ -421,21 +421,28 @@ impl HighLevelPlanner {
         // A truck that is already closer to an obstacle (or the map edge) than the margin — an
         // obstacle found late — must still be able to drive away: the search then runs with the
         // largest margin its start pose allows (the optimiser restores the full margin where it
-        // can; the dense check accepts the start's own clearance near the start).
+        // can; the dense check accepts the start's own clearance near the start). Likewise a goal
+        // that a mapped obstacle comes closer to than the margin (its estimated radius and
+        // centre are off by tenths of a metre): before, the search answered `GoalBlocked` at
+        // once and the run ended `no_path` (tuning field gen_9001_0403); the dense check still
+        // keeps the acceptance clearance at the goal.
         let mut set = self.search_set;
         let p0 = (start.x, start.y, start.heading);
         for f in [1.0, 0.5, 0.25, 0.0] {
             set.margin = self.search_set.margin * f;
             set.bound_margin = self.search_set.bound_margin * f;
-            if self.cover.pose_free(
-                p0.0,
-                p0.1,
-                p0.2,
-                obstacles,
-                &self.bounds,
-                set.margin,
-                set.bound_margin,
-            ) {
+            let free = |x: f64, y: f64, psi: f64| {
+                self.cover.pose_free(
+                    x,
+                    y,
+                    psi,
+                    obstacles,
+                    &self.bounds,
+                    set.margin,
+                    set.bound_margin,
+                )
+            };
+            if free(p0.0, p0.1, p0.2) && free(goal.x, goal.y, goal.heading) {
                 break;
             }
         }
