@@ -42,6 +42,11 @@ impl Footprint {
     /// box `[x_min, x_max] × [y_min, y_max]`: positive when the whole rectangle is inside.
     pub fn box_clearance(&self, x: f64, y: f64, heading: f64, b: [f64; 4]) -> f64 {
         let (s, c) = heading.sin_cos();
+        self.box_clearance_sc(x, y, s, c, b)
+    }
+
+    /// [`Self::box_clearance`] with the heading's sine `s` and cosine `c` given.
+    pub fn box_clearance_sc(&self, x: f64, y: f64, s: f64, c: f64, b: [f64; 4]) -> f64 {
         let [x_min, x_max, y_min, y_max] = b;
         let mut m = f64::INFINITY;
         for lx in [self.front_m, -self.rear_m] {

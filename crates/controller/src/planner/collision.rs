@@ -35,6 +35,13 @@ pub struct Bounds {
     pub y_max: f64,
 }
 
+impl Bounds {
+    /// `[x_min, x_max, y_min, y_max]`, as [`Footprint::box_clearance`] takes them.
+    pub fn to_array(&self) -> [f64; 4] {
+        [self.x_min, self.x_max, self.y_min, self.y_max]
+    }
+}
+
 /// Covering circles of the footprint rectangle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cover {
@@ -68,6 +75,21 @@ impl Cover {
     pub fn centre(&self, j: usize, x: f64, y: f64, psi: f64) -> (f64, f64) {
         let d = self.offsets[j];
         (x + d * psi.cos(), y + d * psi.sin())
+    }
+
+    /// The smallest distance of the covering circles at pose `(x, y, ψ)` inside the bounds
+    /// (negative: a circle reaches past an edge): the largest `bound_margin` for which
+    /// [`Self::pose_free`] passes the bounds there.
+    pub fn bound_slack(&self, x: f64, y: f64, psi: f64, b: &Bounds) -> f64 {
+        (0..self.n)
+            .map(|j| {
+                let (cx, cy) = self.centre(j, x, y, psi);
+                (cx - self.radius - b.x_min)
+                    .min(b.x_max - cx - self.radius)
+                    .min(cy - self.radius - b.y_min)
+                    .min(b.y_max - cy - self.radius)
+            })
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// True when every covering circle, grown by `margin`, is clear of every obstacle, and lies
@@ -132,7 +154,7 @@ fn clearance_below(
     cap: f64,
 ) -> f64 {
     let (s, c) = psi.sin_cos();
-    let m = bounds_clearance(fp, x, y, s, c, b).min(cap);
+    let m = fp.box_clearance_sc(x, y, s, c, b.to_array()).min(cap);
     let (rx, ry) = (x + fp.centre_offset() * c, y + fp.centre_offset() * s);
     let big_r = fp.bounding_radius();
     let mut m = m;
@@ -142,25 +164,6 @@ fn clearance_below(
             continue;
         }
         m = m.min(fp.circle_clearance(x, y, psi, o.x, o.y, o.r));
-    }
-    m
-}
-
-fn bounds_clearance(fp: &Footprint, x: f64, y: f64, s: f64, c: f64, b: &Bounds) -> f64 {
-    let mut m = f64::INFINITY;
-    for (lx, ly) in [
-        (fp.front_m, fp.half_width_m),
-        (fp.front_m, -fp.half_width_m),
-        (-fp.rear_m, fp.half_width_m),
-        (-fp.rear_m, -fp.half_width_m),
-    ] {
-        let px = x + c * lx - s * ly;
-        let py = y + s * lx + c * ly;
-        m = m
-            .min(px - b.x_min)
-            .min(b.x_max - px)
-            .min(py - b.y_min)
-            .min(b.y_max - py);
     }
     m
 }
@@ -237,7 +240,7 @@ mod tests {
                 (i as f64 * 0.29).cos() * 17.0,
                 i as f64 * 0.1,
             );
-            let mut plain = bounds_clearance(&FP, x, y, psi.sin(), psi.cos(), &b);
+            let mut plain = FP.box_clearance_sc(x, y, psi.sin(), psi.cos(), b.to_array());
             for o in &obs {
                 plain = plain.min(FP.circle_clearance(x, y, psi, o.x, o.y, o.r));
             }

@@ -344,22 +344,6 @@ impl HighLevelPlanner {
         self.fp
     }
 
-    /// The smallest distance of the covering circles at pose `p` inside the map's bounds
-    /// (negative: a circle reaches past an edge).
-    fn cover_bound_slack(&self, p: (f64, f64, f64)) -> f64 {
-        let b = &self.bounds;
-        let r = self.cover.radius;
-        (0..self.cover.n)
-            .map(|j| {
-                let (cx, cy) = self.cover.centre(j, p.0, p.1, p.2);
-                (cx - r - b.x_min)
-                    .min(b.x_max - cx - r)
-                    .min(cy - r - b.y_min)
-                    .min(b.y_max - cy - r)
-            })
-            .fold(f64::INFINITY, f64::min)
-    }
-
     /// The map bounds.
     pub fn bounds(&self) -> Bounds {
         self.bounds
@@ -449,7 +433,7 @@ impl HighLevelPlanner {
         // A truck whose footprint is inside the map but whose covering circles reach past its
         // edge (after an evasion, say) searches with the bound margin its start allows, below
         // zero; the dense check still keeps the footprint itself inside.
-        let slack = self.cover_bound_slack(p0);
+        let slack = self.cover.bound_slack(p0.0, p0.1, p0.2, &self.bounds);
         if slack < set.bound_margin {
             set.bound_margin = slack - 0.01;
         }
@@ -694,7 +678,7 @@ impl HighLevelPlanner {
         // A footprint partly off the map (an evasion may leave it there) is judged against the
         // obstacles alone, and the path may stay as far off the map as the start is for its
         // first `OFF_MAP_RELAX_M`; after that it keeps the acceptance clearance inside.
-        let bb = [b.x_min, b.x_max, b.y_min, b.y_max];
+        let bb = b.to_array();
         let c_bnd_start = fp.box_clearance(start.x, start.y, start.heading, bb);
         let off_map = c_bnd_start <= 0.0;
         let far = Bounds {
