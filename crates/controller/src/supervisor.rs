@@ -33,12 +33,13 @@
 //! look-ahead, with the truck's curvature following its demand as the steering of 2.3 does (lag
 //! `t_steer_s`, rate `max_curvature_rate_1pms`, from the curvature it has now), and then stopped
 //! at the comfort deceleration; it is checked against every known obstacle (tracks at their
-//! predicted place). Among evasions equal by the map's bounds (below), those that end where
-//! no track runs into the standing truck within another look-ahead come first (fleeing along a
-//! faster track's line only delays the hit). Evasions that keep the footprint [`EVADE_BOUND_MARGIN_M`] inside the map's
-//! bounds come first, then those that keep it inside the map, then the rest (a truck evaded
-//! off the map gets no path from the planner, but that is still better than being hit). The supervisor drives the clear one with the larger clearance to the tracks
-//! (vRef ±`evade_speed_mps`, its curvature demand, mode [`ActuationMode::SupervisorEvade`]). It
+//! predicted place). Of the clear evasions the supervisor drives the first by: the map's bounds
+//! (keeps the footprint [`EVADE_BOUND_MARGIN_M`] inside them, then [`EVADE_BOUND_INSIDE_M`],
+//! then the rest: a truck evaded off the map gets no path from the planner, but that is still
+//! better than being hit); then where it ends (no track runs into the truck standing there
+//! within another look-ahead: fleeing along a faster track's line only delays the hit); then
+//! the larger clearance to the tracks (vRef ±`evade_speed_mps`, its curvature demand, mode
+//! [`ActuationMode::SupervisorEvade`]). It
 //! evades until the pose where the truck would stop is no longer threatened, then stops as
 //! above; when no evasion is clear it stands (counted in `evasion_blocked_ticks`).
 //!
@@ -69,9 +70,8 @@ pub const STANDING_MPS: f64 = 0.1;
 /// slower than the powertrain's 1.5 m/s²; tracks are checked against this nominal motion, static
 /// obstacles along the whole line to where it would stop) [m/s²].
 pub const EVADE_ACCEL_MPS2: f64 = 0.6;
-/// Evasions that keep the footprint this far inside the map's bounds come first (the planner keeps its
-/// covering circles `accept_clearance_m` inside them, and plans no path from a truck that is
-/// not) [m].
+/// Evasions that keep the footprint this far inside the map's bounds come first (the planner
+/// keeps its covering circles `accept_clearance_m` inside them) [m].
 pub const EVADE_BOUND_MARGIN_M: f64 = 1.0;
 /// Next come evasions that keep the footprint this far inside the map (the truck drives a
 /// little off the checked line; the planner plans from a footprint inside the map) [m].
@@ -103,6 +103,22 @@ impl Sample {
             sin,
             cos,
         }
+    }
+}
+
+/// Pose and curvature along a checked evasion.
+#[derive(Debug, Clone, Copy)]
+struct EvadePose {
+    x: f64,
+    y: f64,
+    psi: f64,
+    c: f64,
+}
+
+impl EvadePose {
+    /// The pose as a checked sample `s` metres along.
+    fn sample(&self, s: f64) -> Sample {
+        Sample::new(0.0, s, self.x, self.y, self.psi)
     }
 }
 
@@ -194,12 +210,12 @@ pub struct Supervisor {
     /// curvature [1/m].
     t_steer: f64,
     kappa_rate: f64,
+    kappa_max: f64,
     /// Controller period: a command reaches the plant one period later [s].
     period_s: f64,
-    /// The map's bounds `[x_min, x_max, y_min, y_max]` an evasion stays inside (none: no
+    /// The map's bounds `[x_min, x_max, y_min, y_max]` evasions are ranked by (none: no
     /// bound, see [`Self::set_bounds`]).
     bounds: Option<[f64; 4]>,
-    kappa_max: f64,
     state: SupervisorState,
     near_overflow: u64,
 }
@@ -232,9 +248,9 @@ impl Supervisor {
             evade_kappa: 0.0,
             t_steer: v.t_steer_s.max(1e-3),
             kappa_rate: v.max_curvature_rate_1pms,
+            kappa_max: v.max_curvature_1pm,
             period_s: 1.0 / params.controller.rate_hz,
             bounds: None,
-            kappa_max: v.max_curvature_1pm,
             state: SupervisorState {
                 time_to_hit_s: f64::INFINITY,
                 min_predicted_clearance_m: f64::INFINITY,
@@ -251,9 +267,10 @@ impl Supervisor {
     }
 
     /// Clearance of the footprint at `pose` inside the map's bounds (infinite without them).
-    fn bound_clearance(&self, pose: &Sample, heading: f64) -> f64 {
+    fn bound_clearance(&self, pose: &Sample) -> f64 {
         self.bounds.map_or(f64::INFINITY, |b| {
-            self.footprint.box_clearance(pose.x, pose.y, heading, b)
+            self.footprint
+                .box_clearance_sc(pose.x, pose.y, pose.sin, pose.cos, b)
         })
     }
 
@@ -745,46 +762,28 @@ impl Supervisor {
         let look = self.p.evade_look_s;
         let steps = (look / SAMPLE_S).ceil() as usize;
         let mut min_c = f64::INFINITY;
-        // Pose and curvature along the evasion: the curvature follows the demand (2.10) once
-        // the command arrives, the heading turns by `dir·c·ds`.
-        let (mut x, mut y, mut psi) = (inp.x, inp.y, inp.heading);
-        let mut c = if inp.curvature.is_finite() {
-            inp.curvature
-        } else {
-            0.0
+        let mut p = EvadePose {
+            x: inp.x,
+            y: inp.y,
+            psi: inp.heading,
+            c: if inp.curvature.is_finite() {
+                inp.curvature
+            } else {
+                0.0
+            },
         };
         let mut s_prev = 0.0;
-        let b0 = self.bound_clearance(&Sample::new(0.0, 0.0, x, y, psi), psi);
+        let b0 = self.bound_clearance(&p.sample(0.0));
         let mut b_min = f64::INFINITY;
-        let period = self.period_s;
-        let advance =
-            |x: &mut f64, y: &mut f64, psi: &mut f64, c: &mut f64, ds: f64, dt: f64, t: f64| {
-                if t > period {
-                    let dc = ((kappa - *c) / self.t_steer).clamp(-self.kappa_rate, self.kappa_rate);
-                    *c += dc * dt;
-                }
-                let mid = *psi + 0.5 * dir * *c * ds;
-                *x += dir * ds * mid.cos();
-                *y += dir * ds * mid.sin();
-                *psi += dir * *c * ds;
-            };
         for k in 0..=steps {
             let t = k as f64 * SAMPLE_S;
             let s_now = self.evade_s(t, v0);
             if k > 0 {
-                advance(
-                    &mut x,
-                    &mut y,
-                    &mut psi,
-                    &mut c,
-                    s_now - s_prev,
-                    SAMPLE_S,
-                    t,
-                );
+                self.advance_evasion(&mut p, dir, kappa, s_now - s_prev, SAMPLE_S, t);
             }
             s_prev = s_now;
-            let pose = Sample::new(0.0, s_now, x, y, psi);
-            b_min = b_min.min(self.bound_clearance(&pose, psi));
+            let pose = p.sample(s_now);
+            b_min = b_min.min(self.bound_clearance(&pose));
             for o in &self.near {
                 let cl = self.clearance(&pose, t, o);
                 if Self::is_hit(cl, o.c0) {
@@ -809,10 +808,10 @@ impl Supervisor {
         while s <= s_end + 0.25 {
             let dt = 0.25 / ve.max(0.1);
             t += dt;
-            advance(&mut x, &mut y, &mut psi, &mut c, 0.25, dt, t);
+            self.advance_evasion(&mut p, dir, kappa, 0.25, dt, t);
             s += 0.25;
-            let pose = Sample::new(0.0, s, x, y, psi);
-            b_min = b_min.min(self.bound_clearance(&pose, psi));
+            let pose = p.sample(s);
+            b_min = b_min.min(self.bound_clearance(&pose));
             for o in &self.near {
                 let moving = o.kind == SupervisorReason::Moving;
                 if Self::is_hit(self.clearance(&pose, if moving { t } else { 0.0 }, o), o.c0) {
@@ -826,7 +825,7 @@ impl Supervisor {
         // Where it then stands: clear of the tracks for another look-ahead? (A faster track
         // running the same way catches a truck that flees along its line; such an evasion
         // ranks after every one that ends out of the track's way.)
-        let end = Sample::new(0.0, s, x, y, psi);
+        let end = p.sample(s);
         let stand_steps = (look / SAMPLE_S).ceil() as usize;
         let ends_clear = ends_clear
             && (0..=stand_steps).all(|k| {
@@ -844,6 +843,20 @@ impl Supervisor {
             2
         };
         Ok((min_c, 2 * tier + u8::from(!ends_clear)))
+    }
+
+    /// Moves `p` on by `ds` along an evasion in direction `dir` over `dt` ending `t` into it:
+    /// the curvature follows the demand `kappa` as (2.10) once the command has arrived (one
+    /// period), the heading turns by `dir·c·ds`.
+    fn advance_evasion(&self, p: &mut EvadePose, dir: f64, kappa: f64, ds: f64, dt: f64, t: f64) {
+        if t > self.period_s {
+            let dc = ((kappa - p.c) / self.t_steer).clamp(-self.kappa_rate, self.kappa_rate);
+            p.c += dc * dt;
+        }
+        let mid = p.psi + 0.5 * dir * p.c * ds;
+        p.x += dir * ds * mid.cos();
+        p.y += dir * ds * mid.sin();
+        p.psi += dir * p.c * ds;
     }
 
     /// Clearance of sample `k`'s footprint (at time `t` for tracks) to obstacle `o`, minus the
