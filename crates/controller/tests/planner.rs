@@ -882,18 +882,26 @@ fn repeated_stuck_requests_from_one_pose_do_not_get_the_same_path_again() {
     assert_eq!(rep.forced_dir, 0.0);
 }
 
+/// one_obstacle with the truck standing facing west, its rear end `inside` metres inside the
+/// map's east edge (negative: past it), 10 m north of the map's middle.
+fn facing_west_at_the_east_edge(inside: f64) -> (config::Loaded, config::Scenario) {
+    let l = load("one_obstacle");
+    let mut s = l.scenario.clone();
+    let fp = l.params.vehicle.footprint();
+    s.start.x = s.map.x_max - fp.rear_m - inside;
+    s.start.y = 0.5 * (s.map.y_min + s.map.y_max) + 10.0;
+    s.start.heading = std::f64::consts::PI;
+    s.start.speed = 0.0;
+    (l, s)
+}
+
 #[test]
 fn a_start_whose_covering_circles_reach_past_the_map_edge_still_gets_a_path() {
     // one_obstacle with the truck standing facing west, its rear end 0.3 m inside the map's
     // east edge (where an evasion may leave it): its covering circles reach past the edge. The
     // search runs with the bound margin the start allows; the path keeps the footprint inside.
-    let l = load("one_obstacle");
-    let mut s = l.scenario.clone();
+    let (l, s) = facing_west_at_the_east_edge(0.3);
     let fp = l.params.vehicle.footprint();
-    s.start.x = s.map.x_max - fp.rear_m - 0.3;
-    s.start.y = 0.5 * (s.map.y_min + s.map.y_max) + 10.0;
-    s.start.heading = std::f64::consts::PI;
-    s.start.speed = 0.0;
     let r = plan_offline(&s, &l.params).unwrap();
     assert_eq!(
         r.report.status,
@@ -914,13 +922,8 @@ fn a_start_partly_off_the_map_gets_a_path_back_into_it() {
     // one_obstacle with the truck facing west, its rear end 0.3 m past the map's east edge (an
     // evasion that had nowhere else to go): the path may stay that far off the map for its
     // first OFF_MAP_RELAX_M, and keeps the acceptance clearance inside after that.
-    let l = load("one_obstacle");
-    let mut s = l.scenario.clone();
+    let (l, s) = facing_west_at_the_east_edge(-0.3);
     let fp = l.params.vehicle.footprint();
-    s.start.x = s.map.x_max - fp.rear_m + 0.3;
-    s.start.y = 0.5 * (s.map.y_min + s.map.y_max) + 10.0;
-    s.start.heading = std::f64::consts::PI;
-    s.start.speed = 0.0;
     let b = [s.map.x_min, s.map.x_max, s.map.y_min, s.map.y_max];
     let c0 = fp.box_clearance(s.start.x, s.start.y, s.start.heading, b);
     assert!(c0 < 0.0, "the start is off the map: {c0:.3}");
