@@ -1,12 +1,12 @@
 #!/bin/sh
 # Wake-up latency of the realtime loops beside cyclictest, in the same minutes.
 #
-#   scripts/latency.sh [SCENARIO.toml] [--out DIR]     # default: config/scenarios/one_obstacle.toml
+#   scripts/latency.sh [SCENARIO.toml] [--out DIR]     # default: scenarios/one_obstacle.toml
 #   scripts/latency.sh --soak [--out DIR]              # the 10-minute soak (scripts/soak_10min.toml)
 #   scripts/latency.sh --by-hand [SCENARIO.toml]       # the three processes without truck-sim
 #
 # Installs rt-tests (cyclictest) with apt-get when it is missing, starts cyclictest at the
-# controller's SCHED_FIFO priority ([controller.realtime] fifo_priority of config/controller.toml)
+# controller's SCHED_FIFO priority ([controller.realtime] fifo_priority of config/defaults/controller.toml)
 # and period (the controller's rate, 50 Hz: 20 000 µs), runs `truck-sim run SCENARIO --realtime`
 # beside it, stops cyclictest when the run ends (so both cover the same minutes), and prints
 # p50 / p99 / max of the controller's and the plant's wake-up latency (report.json) next to
@@ -19,7 +19,7 @@
 set -eu
 cd "$(dirname "$0")/.."
 
-scenario=config/scenarios/one_obstacle.toml
+scenario=scenarios/one_obstacle.toml
 out=""
 by_hand=0
 while [ $# -gt 0 ]; do
@@ -42,8 +42,8 @@ if ! command -v cyclictest >/dev/null 2>&1; then
     apt-get install -y rt-tests >/dev/null || { echo "latency.sh: apt-get install -y rt-tests failed" >&2; exit 2; }
 fi
 
-prio=$(sed -n '/^\[realtime\]/,/^\[/s/^fifo_priority *= *\([0-9]*\).*/\1/p' config/controller.toml)
-rate=$(sed -n 's/^rate_hz *= *\([0-9.]*\).*/\1/p' config/controller.toml | head -n 1)
+prio=$(sed -n '/^\[realtime\]/,/^\[/s/^fifo_priority *= *\([0-9]*\).*/\1/p' config/defaults/controller.toml)
+rate=$(sed -n 's/^rate_hz *= *\([0-9.]*\).*/\1/p' config/defaults/controller.toml | head -n 1)
 interval_us=$(awk -v r="$rate" 'BEGIN { printf "%d", 1e6 / r }')
 mkdir -p "$out"
 hist="$out/cyclictest.hist"

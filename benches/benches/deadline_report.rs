@@ -1,0 +1,231 @@
+//! Deadline report of the full controller tick (issue 5): records the sensor frames and the
+//! planner's answers of real closed-loop runs of the MPC scenarios (plant, controller and
+//! planner in one process, lockstep, deterministic), then replays the recorded ticks through a
+//! fresh controller and times every tick (estimator + plan logic + MPC + command limits) and
+//! every QP solve. Prints p50 / p99 / p99.9 / max against the control period. The replay is
+//! repeated (`DEADLINE_PASSES`, default 3) and the per-tick best over the passes is printed
+//! as well: on a shared machine that line shows the cost of the code, the first pass the cost
+//! with whatever else runs. One line per scenario gives its own first-pass percentiles, so
+//! the load case of the issue (busy_road: 10 static and 3 moving obstacles) can be read apart
+//! from the pooled figures. The first pass is also split into stages: the estimator (EKF, map,
+//! tracker) on every tick, and the MPC's preparation (reference, linearisation, obstacle
+//! selection, track update), method selection (on the ticks that had one), QP build and QP
+//! solve on the ticks the MPC solved; the rest of a tick is the plan logic and the command
+//! limits.
+//!
+//! `DEADLINE_METHOD=1|2|3|4|auto` replays every scenario under that moving-obstacle method
+//! instead of its own (`[controller] moving_obstacle_method`), for the worst case of a method.
+//!
+//! `cargo bench -p benches --bench deadline_report`
+use controller::planner::HighLevelPlanner;
+use controller::tick::{ControllerCore, TickOutput};
+use ipc_types::{PathMsg, PathStatus, SensorFrame};
+use plant_sim::Plant;
+use std::time::Instant;
+
+const SCENARIOS: [&str; 9] = [
+    "crossing_left",
+    "crossing_right",
+    "oncoming",
+    "cut_in",
+    "method1",
+    "method2",
+    "method3",
+    "method4",
+    // The issue's load case: 10 static and 3 moving obstacles.
+    "busy_road",
+];
+
+struct Recording {
+    loaded: config::Loaded,
+    frames: Vec<SensorFrame>,
+    /// (tick at which the answer is handed over, answer)
+    answers: Vec<(u64, Box<PathMsg>)>,
+}
+
+fn record(name: &str, method: Option<config::MovingObstacleMethod>) -> Recording {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(format!("{name}.toml"));
+    let mut loaded = config::load_scenario(&path).expect("scenario");
+    loaded.params.planner.time_budget_ms = 1e7; // deterministic, as in lockstep runs
+    if let Some(m) = method {
+        loaded.params.controller.moving_obstacle_method = m;
+    }
+    let mut plant = Plant::new(&loaded.scenario, &loaded.params).expect("plant");
+    let mut core = ControllerCore::new(&loaded, true).expect("controller");
+    let mut planner = HighLevelPlanner::new(&loaded.params, &loaded.scenario.map).expect("planner");
+    let mut frame = SensorFrame::default();
+    let mut out: Box<TickOutput> = Box::default();
+    let mut current: Box<PathMsg> = Box::default();
+    let mut have_current = false;
+    let mut frames = Vec::new();
+    let mut answers = Vec::new();
+    plant.initial_frame(&mut frame);
+    loop {
+        frames.push(frame);
+        core.step(&frame, &mut out);
+        if out.request_ready {
+            let mut ans: Box<PathMsg> = Box::default();
+            planner.handle_request(&out.request, have_current.then_some(&*current), &mut ans);
+            if ans.status == PathStatus::NewPath {
+                *current = *ans;
+                have_current = true;
+            }
+            core.on_path(&ans);
+            answers.push((frame.tick, ans));
+        }
+        if plant.advance(Some(&out.actuation), &mut frame) != ipc_types::Outcome::Running {
+            break;
+        }
+    }
+    Recording {
+        loaded,
+        frames,
+        answers,
+    }
+}
+
+fn pct(v: &mut [u64], q: f64) -> f64 {
+    v.sort_unstable();
+    v[((v.len() - 1) as f64 * q).round() as usize] as f64 / 1000.0
+}
+
+/// Percentiles line of `v` (ns) in µs.
+fn line(v: &mut [u64]) -> String {
+    format!(
+        "p50 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs",
+        pct(v, 0.5),
+        pct(v, 0.99),
+        pct(v, 0.999),
+        pct(v, 1.0)
+    )
+}
+
+fn main() {
+    // The replay is deterministic, so every tick can be replayed several times: the first pass
+    // is the report proper (what a tick costs on this machine, preemption included); the
+    // per-tick best over all passes is the cost of the code with the other load on a shared
+    // machine mostly filtered out (it is the line to compare two versions by).
+    let passes: usize = std::env::var("DEADLINE_PASSES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3)
+        .max(1);
+    let mut ticks: Vec<u64> = Vec::new();
+    let mut solves: Vec<u64> = Vec::new();
+    let mut best_ticks: Vec<u64> = Vec::new();
+    let mut best_solves: Vec<u64> = Vec::new();
+    // First pass, per stage: estimator (every tick), then the MPC's stages on the ticks it
+    // solved (method selection only on the ticks that had one).
+    let mut est_ns: Vec<u64> = Vec::new();
+    let mut prepare_ns: Vec<u64> = Vec::new();
+    let mut select_ns: Vec<u64> = Vec::new();
+    let mut build_ns: Vec<u64> = Vec::new();
+    let mut supervisor_ns: Vec<u64> = Vec::new();
+    let mut interventions = 0u64;
+    let method = std::env::var("DEADLINE_METHOD").ok().map(|v| {
+        v.parse::<config::MovingObstacleMethod>()
+            .unwrap_or_else(|e| panic!("DEADLINE_METHOD={v}: {e}"))
+    });
+    if let Some(m) = method {
+        println!("every scenario under moving-obstacle method {}", m.as_str());
+    }
+    let mut period_us = 0.0;
+    let mut misses = 0usize;
+    for name in SCENARIOS {
+        let rec = record(name, method);
+        let period = rec.loaded.params.controller.period_ns();
+        period_us = period as f64 / 1000.0;
+        let (t0_len, s0_len) = (ticks.len(), solves.len());
+        for pass in 0..passes {
+            let mut core = ControllerCore::new(&rec.loaded, true).expect("controller");
+            let mut out: Box<TickOutput> = Box::default();
+            let mut next = 0;
+            let (mut ti, mut si) = (t0_len, s0_len);
+            for f in &rec.frames {
+                let t0 = Instant::now();
+                core.step(f, &mut out);
+                let dt = t0.elapsed().as_nanos() as u64;
+                if pass == 0 {
+                    ticks.push(dt);
+                    best_ticks.push(dt);
+                    est_ns.push(core.estimator_ns());
+                    supervisor_ns.push(core.supervisor_ns());
+                    if dt > period {
+                        misses += 1;
+                    }
+                } else {
+                    best_ticks[ti] = best_ticks[ti].min(dt);
+                }
+                ti += 1;
+                if let Some(m) = core.mpc_output().filter(|m| m.solves > 0) {
+                    if pass == 0 {
+                        solves.push(m.solve_ns);
+                        best_solves.push(m.solve_ns);
+                        prepare_ns.push(m.prepare_ns);
+                        build_ns.push(m.build_ns);
+                        if m.select_ns > 0 {
+                            select_ns.push(m.select_ns);
+                        }
+                    } else if si < best_solves.len() {
+                        best_solves[si] = best_solves[si].min(m.solve_ns);
+                    }
+                    si += 1;
+                }
+                while next < rec.answers.len() && rec.answers[next].0 == f.tick {
+                    core.on_path(&rec.answers[next].1);
+                    next += 1;
+                }
+            }
+            if pass == 0 {
+                interventions += u64::from(core.supervisor().state().interventions);
+            }
+        }
+        println!(
+            "{name}: {} ticks replayed ({passes} passes), {} plan answers; first pass: tick {}; \
+             QP {}",
+            ticks.len() - t0_len,
+            rec.answers.len(),
+            line(&mut ticks[t0_len..].to_vec()),
+            line(&mut solves[s0_len..].to_vec())
+        );
+    }
+    let n = ticks.len();
+    println!(
+        "deadline report over {n} ticks of {} scenarios (period {period_us:.0} µs):",
+        SCENARIOS.len()
+    );
+    println!(
+        "  full controller tick: {}; ticks over the period: {misses}",
+        line(&mut ticks)
+    );
+    let solved = solves.len();
+    println!(
+        "  QP solve:             {} ({solved} solved ticks)",
+        line(&mut solves)
+    );
+    println!("  stages of the first pass:");
+    println!("  estimator:            {}", line(&mut est_ns));
+    println!("  MPC preparation:      {}", line(&mut prepare_ns));
+    if select_ns.is_empty() {
+        println!("  method selection:     no tick had one");
+    } else {
+        let n = select_ns.len();
+        println!(
+            "  method selection:     {} ({n} ticks)",
+            line(&mut select_ns)
+        );
+    }
+    println!("  QP build:             {}", line(&mut build_ns));
+    println!("  QP solve:             {}", line(&mut solves));
+    println!(
+        "  safety supervisor:    {} ({interventions} interventions)",
+        line(&mut supervisor_ns)
+    );
+    if passes > 1 {
+        println!("  per-tick best of {passes} passes:");
+        println!("  full controller tick: {}", line(&mut best_ticks));
+        println!("  QP solve:             {}", line(&mut best_solves));
+    }
+}
