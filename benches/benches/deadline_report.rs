@@ -17,9 +17,9 @@
 //! instead of its own (`[controller] moving_obstacle_method`), for the worst case of a method.
 //!
 //! `cargo bench -p benches --bench deadline_report`
-use controller::planner::HighLevelPlanner;
 use controller::tick::{ControllerCore, TickOutput};
 use ipc_types::{PathMsg, PathStatus, SensorFrame};
+use planner::HighLevelPlanner;
 use plant_sim::Plant;
 use std::time::Instant;
 

@@ -5,9 +5,9 @@
 //! uses each scenario's parameters (default budget 150 ms); `planner_budget50ms` the same with
 //! `time_budget_ms = 50`, to show the time / objective trade-off of the best-so-far answer.
 
-use controller::planner::HighLevelPlanner;
 use criterion::{criterion_group, criterion_main, Criterion};
 use ipc_types::msg::{MapObstacle, PathMsg, Pose};
+use planner::HighLevelPlanner;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

@@ -14,9 +14,9 @@
 //! `cargo run --release -p benches --example replan_start -- [SCENARIO...] [--seeds 1-3]
 //! [--methods auto,2]` (default: the nine moving-obstacle scenarios and two_obstacles, seeds
 //! 1–3, methods auto and 2).
-use controller::planner::HighLevelPlanner;
 use controller::tick::{ControllerCore, TickOutput};
 use ipc_types::{PathMsg, PathStatus, ReplanReason, SensorFrame};
+use planner::HighLevelPlanner;
 use plant_sim::Plant;
 
 const DEFAULT_SCENARIOS: [&str; 10] = [

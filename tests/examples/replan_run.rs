@@ -4,8 +4,8 @@
 //! with each failed run). Lockstep budget, as the planner process uses in lockstep, so the
 //! answers should be the same; use it to see why a request got `no_path` and to try a change.
 
-use controller::planner::HighLevelPlanner;
 use ipc_types::{PathMsg, PathStatus, PlanRequest};
+use planner::HighLevelPlanner;
 use std::path::Path;
 
 fn main() {

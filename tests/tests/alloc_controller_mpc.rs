@@ -12,9 +12,9 @@
 //! construction, which may allocate, is not a tick).
 use controller::alloc_count::{counted, CountingAlloc};
 use controller::mpc::MpcStatus;
-use controller::planner::HighLevelPlanner;
 use controller::tick::{ControllerCore, TickOutput};
 use ipc_types::{Outcome, PathMsg, PathStatus, SensorFrame};
+use planner::HighLevelPlanner;
 use plant_sim::Plant;
 
 #[global_allocator]

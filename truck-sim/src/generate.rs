@@ -7,11 +7,11 @@
 //! rounded to the precision it is written with before it is checked, so the same `S` always
 //! gives the same files, whatever the count, and the checks see exactly what the file says.
 
-use controller::planner::collision::{Bounds, Circle, Cover};
-use controller::planner::search::SearchError;
-use controller::planner::HighLevelPlanner;
 use ipc_types::geometry::{wrap_angle, Footprint};
 use ipc_types::msg::Pose;
+use planner::collision::{Bounds, Circle, Cover};
+use planner::search::SearchError;
+use planner::HighLevelPlanner;
 use plant_sim::rng::Rng;
 use serde::Serialize;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -729,7 +729,7 @@ impl Feasibility {
             speed: s.goal.speed,
         };
         let deadline = || Instant::now() + Duration::from_secs_f64(FEASIBILITY_DEADLINE_S);
-        let length = |t: &[controller::planner::warm::TimedSample]| {
+        let length = |t: &[planner::warm::TimedSample]| {
             t.windows(2)
                 .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
                 .sum::<f64>()

@@ -186,7 +186,7 @@ fn plan(args: &Args) -> i32 {
             die(&format!("{} is not a valid scenario", path.display()));
         }
     };
-    let p = match controller::planner::plan_offline(&loaded.scenario, &loaded.params) {
+    let p = match planner::plan_offline(&loaded.scenario, &loaded.params) {
         Ok(p) => p,
         Err(e) => die(&format!("planner set-up: {e:?}")),
     };

@@ -1,11 +1,11 @@
 //! The planner process: answers every plan request of the controller with a path (or "keep
 //! the current one"), at lower priority than the controller.
 
-use controller::alloc_count::{self, CountingAlloc};
-use controller::planner::HighLevelPlanner;
+use ipc_types::alloc_count::{self, CountingAlloc};
 use ipc_types::bus::{Bus, Topic};
 use ipc_types::process::{self, Args};
 use ipc_types::{Header, PathMsg, PathStatus, PlanRequest, PlannerTiming, Source};
+use planner::HighLevelPlanner;
 use std::path::PathBuf;
 use std::time::Duration;
 

@@ -3,6 +3,9 @@
 //! degenerate and infeasible problems.
 #![allow(clippy::needless_range_loop)]
 
+// The controller's MPC test fixtures, shared with its own tests (this test lives here, not in
+// the controller crate, so that clarabel is not even a dev-dependency of the controller).
+#[path = "../../controller/tests/mpc_common/mod.rs"]
 mod mpc_common;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{

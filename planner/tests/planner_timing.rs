@@ -3,8 +3,8 @@
 //! P_MINN (min_intervals), P_IT (scp_max_iterations), P_HB (heading_bins), P_TR (trust_region_m),
 //! P_BUDGET (time_budget_ms). `one_trace` (scenario from SCEN, default one_obstacle) reads P_IT
 //! (default 40), P_IL and P_TR.
-use controller::planner::*;
 use ipc_types::msg::{MapObstacle, PathMsg, Pose};
+use planner::*;
 use std::path::PathBuf;
 
 #[test]

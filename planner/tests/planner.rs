@@ -7,10 +7,10 @@
 //! four take well under a second); a debug `cargo test` skips them, and
 //! `one_obstacle_debug_path_is_safe_and_consistent` covers the planner there.
 
-use controller::planner::warm::Trajectory;
-use controller::planner::*;
 use ipc_types::geometry::wrap_angle;
 use ipc_types::msg::{MapObstacle, MapSnapshot, PathMsg, PathStatus, Pose};
+use planner::warm::Trajectory;
+use planner::*;
 use std::path::PathBuf;
 
 const SCENARIOS: [&str; 6] = [
@@ -379,7 +379,7 @@ fn three_warm_starts_of_one_homotopy_agree_within_one_percent() {
         let rep = p1.plan_circles(&start, 0.0, &goal, &circ, Some(w), &mut out);
         println!(
             "warm {:.3} -> {:?}",
-            controller::planner::scp::objective(w, p1.ocp_settings()),
+            planner::scp::objective(w, p1.ocp_settings()),
             rep
         );
         assert_eq!(rep.source, PathSource::Optimised);
@@ -937,7 +937,7 @@ fn a_start_partly_off_the_map_gets_a_path_back_into_it() {
     for w in pts.windows(2) {
         run += (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
         let c = fp.box_clearance(w[1].x, w[1].y, w[1].heading, b);
-        let need = if run <= controller::planner::OFF_MAP_RELAX_M + 1.0 {
+        let need = if run <= planner::OFF_MAP_RELAX_M + 1.0 {
             c0 - 0.1
         } else {
             0.0
