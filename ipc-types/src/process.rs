@@ -1,6 +1,7 @@
 //! Process plumbing shared by the binaries: realtime set-up (SCHED_FIFO, mlockall, CPU
 //! pinning, each falling back with a warning), absolute-deadline sleeping on CLOCK_MONOTONIC,
-//! termination flags, and a small command-line reader.
+//! termination flags, and the common start of the process binaries (their command lines are
+//! clap parsers of their own).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -135,107 +136,21 @@ pub fn die_with_parent() {
     }
 }
 
-/// A tiny command-line reader: positional arguments and `--flag [value]` options.
-#[derive(Debug, Clone)]
-pub struct Args {
-    /// Positional arguments in order.
-    pub positional: Vec<String>,
-    opts: Vec<(String, Option<String>)>,
-}
-
-impl Args {
-    /// Splits `args` (without the program name). `with_value` lists the options that take a
-    /// value; any other `--x` is a switch.
-    pub fn parse(
-        args: impl IntoIterator<Item = String>,
-        with_value: &[&str],
-    ) -> Result<Self, String> {
-        let mut positional = Vec::new();
-        let mut opts = Vec::new();
-        let mut it = args.into_iter();
-        while let Some(a) = it.next() {
-            if let Some(name) = a.strip_prefix("--") {
-                let (name, inline) = match name.split_once('=') {
-                    Some((n, v)) => (n.to_string(), Some(v.to_string())),
-                    None => (name.to_string(), None),
-                };
-                if with_value.contains(&name.as_str()) {
-                    let v = match inline {
-                        Some(v) => v,
-                        None => it.next().ok_or_else(|| format!("--{name} needs a value"))?,
-                    };
-                    opts.push((name, Some(v)));
-                } else {
-                    opts.push((name, inline));
-                }
-            } else if a == "-h" {
-                opts.push(("help".into(), None));
-            } else {
-                positional.push(a);
-            }
-        }
-        Ok(Self { positional, opts })
-    }
-
-    /// True when switch `--name` was given.
-    pub fn flag(&self, name: &str) -> bool {
-        self.opts.iter().any(|(n, _)| n == name)
-    }
-
-    /// The value of `--name`, if given.
-    pub fn value(&self, name: &str) -> Option<&str> {
-        self.opts
-            .iter()
-            .rev()
-            .find(|(n, _)| n == name)
-            .and_then(|(_, v)| v.as_deref())
-    }
-
-    /// Every option name given that is not in `known`.
-    pub fn unknown(&self, known: &[&str]) -> Vec<String> {
-        self.opts
-            .iter()
-            .filter(|(n, _)| !known.contains(&n.as_str()))
-            .map(|(n, _)| format!("--{n}"))
-            .collect()
-    }
-}
-
 /// The common start of the three process binaries: kill this process with its parent, install
-/// the termination flag, read the command line (one `SCENARIO.toml` and the options in
-/// `switches` and `with_value`), print `help` for `--help`, then call `run`. Any error ends the
-/// process with exit code 2 and `name: message` on stderr.
-pub fn child_main(
+/// the termination flag, read the command line with `parse` (the binary's clap parser: `--help`
+/// prints the generated help and exits 0, bad arguments print the parser's error and exit 2),
+/// then call `run`. An error of `run` ends the process with exit code 2 and `name: message` on
+/// stderr.
+pub fn child_main<A>(
     name: &str,
-    help: &str,
-    with_value: &[&str],
-    switches: &[&str],
-    run: impl FnOnce(&Args) -> Result<(), String>,
+    parse: impl FnOnce() -> A,
+    run: impl FnOnce(&A) -> Result<(), String>,
 ) {
     die_with_parent();
     install_termination_handler();
-    let fail = |msg: &str| -> ! {
-        eprintln!("{name}: {msg}");
-        std::process::exit(2);
-    };
-    let args = Args::parse(std::env::args().skip(1), with_value).unwrap_or_else(|e| fail(&e));
-    if args.flag("help") {
-        print!("{help}");
-        return;
-    }
-    let known: Vec<&str> = with_value
-        .iter()
-        .chain(switches)
-        .copied()
-        .chain(["help"])
-        .collect();
-    let unknown = args.unknown(&known);
-    if !unknown.is_empty() || args.positional.len() != 1 {
-        fail(&format!(
-            "expected one SCENARIO.toml and known options (unknown: {unknown:?}); see --help"
-        ));
-    }
+    let args = parse();
     if let Err(e) = run(&args) {
-        fail(&e);
+        eprintln!("{name}: {e}");
+        std::process::exit(2);
     }
 }

@@ -7,8 +7,9 @@
 //! field the campaign needs makes that run `aborted`, with the reason in its row; nothing is
 //! defaulted to a good value.
 
-use crate::generate::{self, default_jobs, parse, usage};
-use ipc_types::process::{self, Args};
+use crate::cli::{CampaignArgs, CampaignCommand, MergeArgs};
+use crate::generate::{self, default_jobs};
+use ipc_types::process;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -467,60 +468,43 @@ struct Opts {
     shard: Option<String>,
 }
 
+/// Prints a usage error (a check the parser cannot make, or an unusable folder); returns exit
+/// code 2.
+fn usage(msg: &str) -> i32 {
+    eprintln!("truck-sim: {msg}; see truck-sim campaign --help");
+    2
+}
+
 /// `truck-sim campaign ...` (and `campaign merge ...`).
-pub fn command(args: &Args) -> i32 {
-    if args.positional.get(1).map(String::as_str) == Some("merge") {
-        return merge(args);
+pub fn command(args: &CampaignArgs) -> i32 {
+    if let Some(CampaignCommand::Merge(m)) = &args.merge {
+        return merge(m);
     }
-    let unknown = args.unknown(&[
-        "jobs",
-        "shard",
-        "out",
-        "controller",
-        "method",
-        "generate",
-        "seed",
-        "moving",
-        "help",
-    ]);
-    if !unknown.is_empty() {
-        return usage(&format!("unknown options {unknown:?}"));
-    }
-    let jobs = match parse::<usize>(args, "jobs") {
-        Ok(j) => j.unwrap_or_else(default_jobs),
-        Err(e) => return usage(&e),
-    };
+    let jobs = args.jobs.unwrap_or_else(default_jobs);
     if jobs == 0 {
         return usage("--jobs 0: at least 1");
     }
-    let controller = args.value("controller").unwrap_or("mpc").to_string();
-    if let Err(e) = controller.parse::<config::ControllerKind>() {
-        return usage(&format!("--controller {controller}: {e}"));
-    }
-    let method = args.value("method").map(str::to_string);
-    if let Some(m) = &method {
-        if let Err(e) = m.parse::<config::MovingObstacleMethod>() {
-            return usage(&format!("--method {m}: {e}"));
-        }
-    }
-    let out = PathBuf::from(args.value("out").unwrap_or("runs/campaign"));
-    let generate = match (parse::<usize>(args, "generate"), parse::<u64>(args, "seed")) {
-        (Err(e), _) | (_, Err(e)) => return usage(&e),
-        (Ok(Some(n)), Ok(Some(s))) => Some((n, s)),
-        (Ok(None), Ok(None)) => None,
+    let controller = args.controller.as_str().to_string();
+    let method = args.method.map(|m| m.as_str().to_string());
+    let out = args.out.clone();
+    let generate = match (args.generate, args.seed) {
+        (Some(n), Some(s)) => Some((n, s)),
+        (None, None) => None,
         _ => return usage("--generate N needs --seed S (and --seed belongs to --generate)"),
     };
-    if generate.is_none() && args.flag("moving") {
+    if generate.is_none() && args.moving {
         return usage("--moving belongs to --generate N --seed S");
     }
-    let dir = match (&generate, args.positional.len()) {
-        (None, 2) => PathBuf::from(&args.positional[1]),
-        (Some(_), 1) => out.join("fields"),
-        (None, _) => return usage("expected one scenario folder DIR, or --generate N --seed S"),
-        (Some(_), _) => return usage("either a folder DIR or --generate N --seed S, not both"),
+    let dir = match (&generate, &args.dir) {
+        (None, Some(d)) => d.clone(),
+        (Some(_), None) => out.join("fields"),
+        (None, None) => return usage("expected one scenario folder DIR, or --generate N --seed S"),
+        (Some(_), Some(_)) => {
+            return usage("either a folder DIR or --generate N --seed S, not both")
+        }
     };
     if let Some((n, s)) = generate {
-        if let Err(e) = generate::write_fields(&dir, n, s, args.flag("moving"), jobs) {
+        if let Err(e) = generate::write_fields(&dir, n, s, args.moving, jobs) {
             eprintln!("truck-sim: {e}");
             return 1;
         }
@@ -532,7 +516,7 @@ pub fn command(args: &Args) -> i32 {
     if plan.files.is_empty() {
         return usage(&format!("{} holds no .toml scenario files", dir.display()));
     }
-    let (range, shard) = match args.value("shard") {
+    let (range, shard) = match &args.shard {
         None => (0..plan.files.len(), None),
         Some(s) => match shard_range(s, plan.files.len()) {
             Ok((r, s)) => (r, Some(s)),
@@ -897,18 +881,9 @@ pub fn table(c: &CampaignJson) -> String {
 }
 
 /// `truck-sim campaign merge OUT1 OUT2 ... --out OUT`.
-fn merge(args: &Args) -> i32 {
-    let unknown = args.unknown(&["out", "help"]);
-    if !unknown.is_empty() {
-        return usage(&format!("unknown options {unknown:?}"));
-    }
-    let Some(out) = args.value("out") else {
-        return usage("campaign merge needs --out OUT");
-    };
-    let inputs = &args.positional[2..];
-    if inputs.is_empty() {
-        return usage("campaign merge needs at least one campaign folder");
-    }
+fn merge(args: &MergeArgs) -> i32 {
+    let out = args.out.as_str();
+    let inputs = &args.inputs;
     let mut parts = Vec::new();
     for d in inputs {
         let p = Path::new(d).join("campaign.json");

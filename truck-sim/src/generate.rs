@@ -967,25 +967,11 @@ fn mover_reaches_the_start(l: &config::Loaded) -> Option<String> {
 }
 
 /// `truck-sim generate OUTDIR --count N --seed S [--moving] [--jobs J]`.
-pub fn command(args: &ipc_types::process::Args) -> i32 {
-    let unknown = args.unknown(&["count", "seed", "moving", "jobs", "help"]);
-    if !unknown.is_empty() {
-        return usage(&format!("unknown options {unknown:?}"));
-    }
-    let dir = match args.positional.get(1) {
-        Some(d) if args.positional.len() == 2 => Path::new(d).to_path_buf(),
-        _ => return usage("expected exactly one OUTDIR"),
-    };
-    let (count, seed) = match (parse::<usize>(args, "count"), parse::<u64>(args, "seed")) {
-        (Ok(Some(c)), Ok(Some(s))) => (c, s),
-        (Err(e), _) | (_, Err(e)) => return usage(&e),
-        _ => return usage("--count N and --seed S are required"),
-    };
-    let jobs = match parse::<usize>(args, "jobs") {
-        Ok(j) => j.unwrap_or_else(default_jobs).max(1),
-        Err(e) => return usage(&e),
-    };
-    let others = std::fs::read_dir(&dir)
+pub fn command(args: &crate::cli::GenerateArgs) -> i32 {
+    let dir = &args.dir;
+    let (count, seed) = (args.count, args.seed);
+    let jobs = args.jobs.unwrap_or_else(default_jobs).max(1);
+    let others = std::fs::read_dir(dir)
         .map(|rd| {
             rd.filter_map(Result::ok)
                 .filter(|e| {
@@ -1000,7 +986,7 @@ pub fn command(args: &ipc_types::process::Args) -> i32 {
                 .count()
         })
         .unwrap_or(0);
-    match write_fields(&dir, count, seed, args.flag("moving"), jobs) {
+    match write_fields(dir, count, seed, args.moving, jobs) {
         Ok(_) => {
             if others > 0 {
                 eprintln!(
@@ -1021,26 +1007,6 @@ pub fn command(args: &ipc_types::process::Args) -> i32 {
 /// Default parallelism: the number of cores.
 pub fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
-/// `--name V` parsed, `Ok(None)` when absent.
-pub fn parse<T: std::str::FromStr>(
-    args: &ipc_types::process::Args,
-    name: &str,
-) -> Result<Option<T>, String> {
-    match args.value(name) {
-        None => Ok(None),
-        Some(v) => v
-            .parse()
-            .map(Some)
-            .map_err(|_| format!("--{name} {v}: expected a whole number")),
-    }
-}
-
-/// Prints a usage error; returns exit code 2.
-pub fn usage(msg: &str) -> i32 {
-    eprintln!("truck-sim: {msg}; see truck-sim --help");
-    2
 }
 
 #[cfg(test)]

@@ -7,16 +7,19 @@
 use config::Loaded;
 use ipc_types::bus::{Bus, Inbox, Outbox, Topic};
 use ipc_types::can::CanBusFrame;
-use ipc_types::process::{self, Args};
+use ipc_types::process;
 use ipc_types::{
     Actuation, ControllerState, ControllerTiming, Outcome, PathMsg, PlanRequest, PlannerTiming,
     PlantTiming, SensorFrame, Truth,
 };
 use plant_sim::can_io::CanOutput;
 mod campaign;
+mod cli;
 mod eval;
 mod generate;
 
+use clap::{CommandFactory, Parser};
+use cli::{ActuationFrom, CheckArgs, PlanArgs, RunArgs};
 use eval::RunRecord;
 use serde::Serialize;
 use std::fs::File;
@@ -25,104 +28,18 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-const HELP: &str = "\
-truck-sim — hierarchical MPC truck: run a scenario, check a scenario, generate scenario fields,
-run a campaign of them.
-
-USAGE:
-    truck-sim run SCENARIO.toml [--out DIR] [--realtime] [--seed N] [--method M] [--can IFACE]
-                  [--actuation iceoryx2|can] [--controller mpc|pure_pursuit]
-    truck-sim plan SCENARIO.toml [--json FILE]
-    truck-sim check SCENARIO.toml
-    truck-sim generate OUTDIR --count N --seed S [--moving] [--jobs J]
-    truck-sim campaign DIR [--jobs J] [--shard K/N] [--out OUT] [--controller mpc|pure_pursuit]
-                       [--method M]
-    truck-sim campaign --generate N --seed S [--moving] [same options]
-    truck-sim campaign merge OUT1 OUT2 ... --out OUT
-
-run     launches plant-sim, controller and planner as three OS processes (lockstep by default:
-        deterministic, faster than real time), runs the scenario to its end, prints a summary
-        and writes DIR/report.json, DIR/trajectory.svg, DIR/log/*.bin (every message, postcard,
-        length-prefixed), DIR/can.log (candump format: every CAN frame sent) and each
-        process's stderr in DIR/*.stderr.log.
-        Default DIR: runs/<scenario name>/. Exit code 0 when the run completed (whatever its
-        outcome), 1 when it was aborted (Ctrl-C or a process died), 2 when it could not start.
-plan    runs the high-level planner once, offline, with every static obstacle of the scenario
-        known; prints length, duration, objective, solve time and minimum clearance; --json
-        writes the path. Exit code 0 when a collision-free path was found, 1 when not.
-check   validates SCENARIO.toml and the parameters it pulls in; lists every problem.
-generate
-        writes N random scenario files OUTDIR/gen_<S>_<index>.toml (the distributions of the
-        README, \"Generated fields\"; --moving adds one to three moving obstacles) and
-        OUTDIR/fields.json, which labels each field feasible or infeasible by the planner's own
-        hybrid A* search over every static obstacle (with the reason). The same N and S always
-        give the same files. Exit code 0 when every file was written.
-campaign
-        runs every *.toml of DIR (sorted by file name; or N fields generated into OUT/fields
-        first) as `truck-sim run FILE --controller C` child processes, J at a time (default:
-        the number of cores), with a progress line on stderr. Writes OUT/campaign.json
-        (outcomes, by feasible/infeasible field, collisions and at-fault collisions, clearance
-        and timing percentiles, fields per minute, one row per run) and keeps the whole output of
-        every run that did not reach its goal in OUT/failures/<name>/ with its scenario.toml
-        and the command that re-runs it; prints a summary table. Default OUT: runs/campaign,
-        default controller: mpc. --shard K/N runs the K-th of N contiguous equal slices of the
-        sorted list (1-based: a batch scheduler's array job); `campaign merge` combines shards'
-        campaign.json files into OUT/campaign.json. Ctrl-C stops the runs and writes what
-        finished. Exit code 0 when every run completed (whatever its outcome), 1 when a run was
-        aborted or the campaign interrupted, 2 on bad usage.
-
-OPTIONS:
-    --out DIR     output folder
-    --realtime    wall-clock mode (SCHED_FIFO/mlockall when permitted, warnings when not)
-    --seed N      override the scenario's seed
-    --method M    override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
-    --controller K
-                  run: override [controller] kind: mpc (the low-level MPC) or pure_pursuit;
-                  campaign: the controller of every run (default mpc)
-    --jobs J      generate, campaign: parallel workers (default: the number of cores)
-    --shard K/N   campaign: run the K-th of N slices
-    --generate N  campaign: generate N fields with --seed S [--moving] into OUT/fields first
-    --can IFACE   also send the CAN frames on this SocketCAN interface (default: vcan0 when it
-                  exists; without one the frames travel on an iceoryx2 virtual bus)
-    --actuation can
-                  the plant takes its commands from the CAN frames (through its ECU model:
-                  counter and checksum checks, controlled stop after three silent periods)
-                  instead of the iceoryx2 actuation service
-";
-
 fn main() {
-    let argv: Vec<String> = std::env::args().skip(1).collect();
-    let args = match Args::parse(
-        argv,
-        &[
-            "out",
-            "seed",
-            "method",
-            "json",
-            "can",
-            "actuation",
-            "controller",
-            "count",
-            "jobs",
-            "shard",
-            "generate",
-        ],
-    ) {
-        Ok(a) => a,
-        Err(e) => die(&e),
-    };
-    if args.flag("help") || args.positional.is_empty() {
-        print!("{HELP}");
+    // No arguments at all: the help, as before the parser was clap's (exit 0).
+    if std::env::args_os().len() <= 1 {
+        let _ = cli::Cli::command().print_long_help();
         return;
     }
-    let cmd = args.positional[0].as_str();
-    let code = match cmd {
-        "check" => check(&args),
-        "run" => run(&args),
-        "plan" => plan(&args),
-        "generate" => generate::command(&args),
-        "campaign" => campaign::command(&args),
-        other => die(&format!("unknown command {other:?}; see truck-sim --help")),
+    let code = match cli::Cli::parse().command {
+        cli::Command::Check(a) => check(&a),
+        cli::Command::Run(a) => run(&a),
+        cli::Command::Plan(a) => plan(&a),
+        cli::Command::Generate(a) => generate::command(&a),
+        cli::Command::Campaign(a) => campaign::command(&a),
     };
     std::process::exit(code);
 }
@@ -132,24 +49,13 @@ fn die(msg: &str) -> ! {
     std::process::exit(2);
 }
 
-fn scenario_arg(args: &Args) -> PathBuf {
-    match args.positional.get(1) {
-        Some(p) if args.positional.len() == 2 => PathBuf::from(p),
-        _ => die("expected exactly one SCENARIO.toml; see truck-sim --help"),
-    }
-}
-
 fn load(path: &Path) -> Result<Loaded, String> {
     config::load_scenario(path).map_err(|e| e.to_string())
 }
 
-fn check(args: &Args) -> i32 {
-    let unknown = args.unknown(&["help"]);
-    if !unknown.is_empty() {
-        die(&format!("unknown options {unknown:?}"));
-    }
-    let path = scenario_arg(args);
-    match load(&path) {
+fn check(args: &CheckArgs) -> i32 {
+    let path = &args.scenario;
+    match load(path) {
         Ok(l) => {
             println!(
                 "{}: ok — scenario {:?}, {} static and {} moving obstacles, goal ({:.1}, {:.1}), controller {:?}, {} Hz",
@@ -171,15 +77,9 @@ fn check(args: &Args) -> i32 {
     }
 }
 
-fn plan(args: &Args) -> i32 {
-    let unknown = args.unknown(&["json", "help"]);
-    if !unknown.is_empty() {
-        die(&format!(
-            "unknown options {unknown:?}; see truck-sim --help"
-        ));
-    }
-    let path = scenario_arg(args);
-    let loaded = match load(&path) {
+fn plan(args: &PlanArgs) -> i32 {
+    let path = &args.scenario;
+    let loaded = match load(path) {
         Ok(l) => l,
         Err(e) => {
             eprint!("{e}");
@@ -213,7 +113,7 @@ fn plan(args: &Args) -> i32 {
         r.min_clearance,
         p.path.count
     );
-    if let Some(file) = args.value("json") {
+    if let Some(file) = &args.json {
         #[derive(Serialize)]
         struct Point {
             t: f64,
@@ -268,7 +168,7 @@ fn plan(args: &Args) -> i32 {
         };
         let text = serde_json::to_string_pretty(&j).expect("plan serializes");
         if let Err(e) = std::fs::write(file, text + "\n") {
-            die(&format!("cannot write {file}: {e}"));
+            die(&format!("cannot write {}: {e}", file.display()));
         }
     }
     if ok {
@@ -523,24 +423,9 @@ fn stderr_tail(dir: &Path, name: &str) -> String {
     lines[lines.len().saturating_sub(3)..].join(" | ")
 }
 
-fn run(args: &Args) -> i32 {
-    let unknown = args.unknown(&[
-        "out",
-        "realtime",
-        "seed",
-        "method",
-        "controller",
-        "can",
-        "actuation",
-        "help",
-    ]);
-    if !unknown.is_empty() {
-        die(&format!(
-            "unknown options {unknown:?}; see truck-sim --help"
-        ));
-    }
-    let path = scenario_arg(args);
-    let mut loaded = match load(&path) {
+fn run(args: &RunArgs) -> i32 {
+    let path = &args.scenario;
+    let mut loaded = match load(path) {
         Ok(l) => l,
         Err(e) => {
             eprint!("{e}");
@@ -548,58 +433,48 @@ fn run(args: &Args) -> i32 {
         }
     };
     let mut extra = Vec::new();
-    if let Some(s) = args.value("seed") {
-        loaded.scenario.seed = s
-            .parse()
-            .unwrap_or_else(|_| die(&format!("--seed {s}: expected a whole number")));
+    if let Some(s) = args.seed {
+        loaded.scenario.seed = s;
         extra.push("--seed".to_string());
         extra.push(s.to_string());
     }
     // The controller alone takes the method.
     let mut controller_extra = Vec::new();
-    if let Some(m) = args.value("method") {
-        loaded.params.controller.moving_obstacle_method = m
-            .parse()
-            .unwrap_or_else(|e| die(&format!("--method {m}: {e}")));
+    if let Some(m) = args.method {
+        loaded.params.controller.moving_obstacle_method = m;
         controller_extra.push("--method".to_string());
-        controller_extra.push(m.to_string());
+        controller_extra.push(m.as_str().to_string());
     }
-    if let Some(k) = args.value("controller") {
-        loaded.params.controller.kind = k
-            .parse()
-            .unwrap_or_else(|e| die(&format!("--controller {k}: {e}")));
+    if let Some(k) = args.controller {
+        loaded.params.controller.kind = k;
         controller_extra.push("--controller".to_string());
-        controller_extra.push(k.to_string());
+        controller_extra.push(k.as_str().to_string());
     }
-    let realtime = args.flag("realtime");
+    let realtime = args.realtime;
     if realtime {
         extra.push("--realtime".into());
     }
-    let iface: Option<String> = match args.value("can") {
+    let iface: Option<String> = match &args.can {
         Some(i) => {
             if !plant_sim::can_io::interface_exists(i) {
                 die(&format!("--can {i}: no such network interface (create one with: ip link add dev {i} type vcan && ip link set up {i})"));
             }
-            Some(i.to_string())
+            Some(i.clone())
         }
         None if plant_sim::can_io::interface_exists("vcan0") => Some("vcan0".into()),
         None => None,
     };
-    match args.value("actuation") {
-        None | Some("iceoryx2") => {}
-        Some("can") => {
-            extra.push("--actuation".into());
-            extra.push("can".into());
-            if let Some(i) = &iface {
-                extra.push("--can".into());
-                extra.push(i.clone());
-            }
+    if args.actuation == ActuationFrom::Can {
+        extra.push("--actuation".into());
+        extra.push("can".into());
+        if let Some(i) = &iface {
+            extra.push("--can".into());
+            extra.push(i.clone());
         }
-        Some(other) => die(&format!("--actuation {other}: expected iceoryx2 or can")),
     }
     let dir = args
-        .value("out")
-        .map(PathBuf::from)
+        .out
+        .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&loaded.scenario.name));
     let log_dir = dir.join("log");
     if let Err(e) = std::fs::create_dir_all(&log_dir) {
@@ -631,7 +506,7 @@ fn run(args: &Args) -> i32 {
         if name == "controller" {
             args.extend(controller_extra.iter().cloned());
         }
-        match spawn(name, &path, &run_id, &dir, &args) {
+        match spawn(name, path, &run_id, &dir, &args) {
             Ok(p) => procs.push(p),
             Err(e) => {
                 for p in &procs {

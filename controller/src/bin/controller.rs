@@ -1,12 +1,13 @@
 //! The controller process: one fixed-rate loop of sensors → estimate → plan requests → path
 //! following → actuation over iceoryx2.
 
+use clap::Parser;
 use controller::alloc_count::{self, CountingAlloc};
 use controller::tick::{ControllerCore, TickOutput};
 use ipc_types::bus::{Bus, Topic};
 use ipc_types::latency::LatencyHistogram;
 use ipc_types::pool_service;
-use ipc_types::process::{self, Args};
+use ipc_types::process;
 use ipc_types::{ControllerTiming, Header, PathMsg, SensorFrame, Source};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -14,63 +15,64 @@ use std::time::Duration;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-const HELP: &str = "\
-controller — the truck's controller process (EKF, map, tracking, low-level control).
+/// The truck's controller process (EKF, map, tracking, low-level control).
+///
+/// It subscribes to the sensor frames of plant-sim and answers each with an actuation command
+/// (vRef, brake demand, curvature demand); it asks the planner for paths. Start plant-sim and
+/// planner with the same SCENARIO and --run-id (by hand, one per terminal, or let
+/// `truck-sim run` do it).
+#[derive(Parser)]
+#[command(name = "controller", verbatim_doc_comment, after_help = AFTER_HELP)]
+struct Cli {
+    /// The scenario (the same file for plant-sim and the planner)
+    #[arg(value_name = "SCENARIO.toml")]
+    scenario: PathBuf,
+    /// iceoryx2 services are truck/ID/...
+    #[arg(long, value_name = "ID", default_value = "manual")]
+    run_id: String,
+    /// Wall-clock mode: absolute-deadline loop on CLOCK_MONOTONIC, SCHED_FIFO,
+    /// mlockall and CPU pinning from [controller.realtime] when permitted
+    /// (a warning when not); default is lockstep
+    #[arg(long, verbatim_doc_comment)]
+    realtime: bool,
+    /// A recorder (truck-sim) subscribes too: wait for it as well
+    #[arg(long)]
+    recorder: bool,
+    /// Override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
+    #[arg(long, value_name = "M")]
+    method: Option<config::MovingObstacleMethod>,
+    /// Override [controller] kind: mpc or pure_pursuit
+    #[arg(long, value_name = "K")]
+    controller: Option<config::ControllerKind>,
+}
 
-USAGE:
-    controller SCENARIO.toml [--run-id ID] [--realtime] [--recorder] [--method M]
-                          [--controller mpc|pure_pursuit]
+const AFTER_HELP: &str = "\
+Output:
+  stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
+  summary (ticks, deadline misses, step and wake-up p50/p99/max, allocations after init and
+  iceoryx2 pool takes); stderr: a progress line about once a second, warnings, errors.
 
-It subscribes to the sensor frames of plant-sim and answers each with an actuation command
-(vRef, brake demand, curvature demand); it asks the planner for paths. Start plant-sim and
-planner with the same SCENARIO and --run-id (by hand, one per terminal, or let
-`truck-sim run` do it).
-
-OPTIONS:
-    --run-id ID   iceoryx2 services are truck/ID/... (default: manual)
-    --realtime    wall-clock mode: absolute-deadline loop on CLOCK_MONOTONIC, SCHED_FIFO,
-                  mlockall and CPU pinning from [controller.realtime] when permitted
-                  (a warning when not); default is lockstep
-    --recorder    a recorder (truck-sim) subscribes too: wait for it as well
-    --method M    override [controller] moving_obstacle_method: 1, 2, 3, 4 or auto
-    --controller K
-                  override [controller] kind: mpc or pure_pursuit
-    -h, --help    this text
-
-OUTPUT:
-    stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
-    summary (ticks, deadline misses, step and wake-up p50/p99/max, allocations after init and
-    iceoryx2 pool takes); stderr: a progress line about once a second, warnings, errors.
-
-EXIT CODES:
-    0   the run ended: plant-sim sent its end of run, or SIGINT/SIGTERM arrived
-    2   it could not start (bad arguments or scenario, a peer missing for 30 s) or the run
-        broke off (plant-sim silent for 30 s, the planner silent for 120 s, a service gone)
+Exit codes:
+  0  the run ended: plant-sim sent its end of run, or SIGINT/SIGTERM arrived
+  2  it could not start (bad arguments or scenario, a peer missing for 30 s) or the run
+     broke off (plant-sim silent for 30 s, the planner silent for 120 s, a service gone)
 ";
 
 fn main() {
-    process::child_main(
-        "controller",
-        HELP,
-        &["run-id", "method", "controller"],
-        &["realtime", "recorder"],
-        run,
-    );
+    process::child_main("controller", Cli::parse, run);
 }
 
-fn run(args: &Args) -> Result<(), String> {
-    let path = PathBuf::from(&args.positional[0]);
-    let mut loaded = config::load_scenario(&path).map_err(|e| e.to_string())?;
-    if let Some(m) = args.value("method") {
-        loaded.params.controller.moving_obstacle_method =
-            m.parse().map_err(|e| format!("--method: {e}"))?;
+fn run(args: &Cli) -> Result<(), String> {
+    let mut loaded = config::load_scenario(&args.scenario).map_err(|e| e.to_string())?;
+    if let Some(m) = args.method {
+        loaded.params.controller.moving_obstacle_method = m;
     }
-    if let Some(k) = args.value("controller") {
-        loaded.params.controller.kind = k.parse().map_err(|e| format!("--controller: {e}"))?;
+    if let Some(k) = args.controller {
+        loaded.params.controller.kind = k;
     }
-    let realtime = args.flag("realtime");
-    let rec = usize::from(args.flag("recorder"));
-    let run_id = args.value("run-id").unwrap_or("manual");
+    let realtime = args.realtime;
+    let rec = usize::from(args.recorder);
+    let run_id = args.run_id.as_str();
     println!(
         "controller: scenario {}, run id {run_id}, {} mode, {} controller at {} Hz; waiting for plant-sim and the planner{} (30 s each)",
         loaded.scenario.name,

@@ -1,9 +1,10 @@
 //! The planner process: answers every plan request of the controller with a path (or "keep
 //! the current one"), at lower priority than the controller.
 
+use clap::Parser;
 use ipc_types::alloc_count::{self, CountingAlloc};
 use ipc_types::bus::{Bus, Topic};
-use ipc_types::process::{self, Args};
+use ipc_types::process;
 use ipc_types::{Header, PathMsg, PathStatus, PlanRequest, PlannerTiming, Source};
 use planner::HighLevelPlanner;
 use std::path::PathBuf;
@@ -12,61 +13,67 @@ use std::time::Duration;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-const HELP: &str = "\
-planner — the high-level planner process.
+/// The high-level planner process.
+///
+/// It answers each plan request of the controller (same SCENARIO and --run-id) with a path over
+/// the map the controller has built (the optimal control problem of 4.2, warm-started by a hybrid
+/// A* search), or with KeepCurrent when the map change does not matter (Algorithm 3).
+/// It runs at a lower priority (nice 10) than the controller.
+///
+/// In lockstep (default) its solve is bounded by iteration limits only, so a run does not depend on
+/// how fast this machine is; with --realtime [planner] time_budget_ms bounds it too.
+///
+/// Between requests it sleeps on the request topic's iceoryx2 listener; once a second without a
+/// request it checks that the controller is still there and exits when no live process publishes
+/// requests any more (the controller ended, or was killed).
+#[derive(Parser)]
+#[command(name = "planner", verbatim_doc_comment, after_help = AFTER_HELP)]
+struct Cli {
+    /// The scenario (the same file for the controller and plant-sim)
+    #[arg(value_name = "SCENARIO.toml")]
+    scenario: PathBuf,
+    /// iceoryx2 services are truck/ID/...
+    #[arg(long, value_name = "ID", default_value = "manual")]
+    run_id: String,
+    /// A recorder (truck-sim) subscribes too: wait for it as well
+    #[arg(long)]
+    recorder: bool,
+    /// Bound each solve by [planner] time_budget_ms (wall clock)
+    #[arg(long)]
+    realtime: bool,
+}
 
-USAGE:
-    planner SCENARIO.toml [--run-id ID] [--recorder]
+const AFTER_HELP: &str = "\
+Output:
+  stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
+  summary (requests, new paths, kept, no path, solve times, allocations after init);
+  stderr: a progress line about once a second, errors.
 
-It answers each plan request of the controller (same SCENARIO and --run-id) with a path over
-the map the controller has built (the optimal control problem of 4.2, warm-started by a hybrid
-A* search), or with KeepCurrent when the map change does not matter (Algorithm 3).
-It runs at a lower priority (nice 10) than the controller.
-
-In lockstep (default) its solve is bounded by iteration limits only, so a run does not depend on
-how fast this machine is; with --realtime [planner] time_budget_ms bounds it too.
-
-OPTIONS:
-    --run-id ID   iceoryx2 services are truck/ID/... (default: manual)
-    --recorder    a recorder (truck-sim) subscribes too: wait for it as well
-    --realtime    bound each solve by [planner] time_budget_ms (wall clock)
-    -h, --help    this text
-
-Between requests it sleeps on the request topic's iceoryx2 listener; once a second without a
-request it checks that the controller is still there and exits when no live process publishes
-requests any more (the controller ended, or was killed).
-
-OUTPUT:
-    stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
-    summary (requests, new paths, kept, no path, solve times, allocations after init);
-    stderr: a progress line about once a second, errors.
-
-EXIT CODES:
-    0   the controller is gone (the run ended), or SIGINT/SIGTERM arrived
-    2   it could not start (bad arguments or scenario, planner set-up, no controller for 30 s)
-        or a service broke
+Exit codes:
+  0  the controller is gone (the run ended), or SIGINT/SIGTERM arrived
+  2  it could not start (bad arguments or scenario, planner set-up, no controller for 30 s)
+     or a service broke
 ";
 
 fn main() {
-    process::child_main("planner", HELP, &["run-id"], &["realtime", "recorder"], run);
+    process::child_main("planner", Cli::parse, run);
 }
 
-fn run(args: &Args) -> Result<(), String> {
-    let mut loaded =
-        config::load_scenario(&PathBuf::from(&args.positional[0])).map_err(|e| e.to_string())?;
-    if !args.flag("realtime") {
+fn run(args: &Cli) -> Result<(), String> {
+    let mut loaded = config::load_scenario(&args.scenario).map_err(|e| e.to_string())?;
+    if !args.realtime {
         // Lockstep: a wall-clock budget would make the path depend on machine load.
         loaded.params.planner.time_budget_ms = 1e7;
     }
     let mut planner = HighLevelPlanner::new(&loaded.params, &loaded.scenario.map)
         .map_err(|e| format!("planner set-up: {e:?}"))?;
     process::lower_priority(10);
-    let rec = usize::from(args.flag("recorder"));
-    let run_id = args.value("run-id").unwrap_or("manual");
+    let rec = usize::from(args.recorder);
+    let run_id = args.run_id.as_str();
     println!(
         "planner: scenario {}, run id {run_id}, {} mode, nice 10; waiting for the controller{} (30 s)",
         loaded.scenario.name,
-        if args.flag("realtime") { "realtime" } else { "lockstep" },
+        if args.realtime { "realtime" } else { "lockstep" },
         if rec == 1 { " and the recorder" } else { "" },
     );
     let bus = Bus::new(run_id, "planner").map_err(|e| e.to_string())?;

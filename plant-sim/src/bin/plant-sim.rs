@@ -2,11 +2,12 @@
 //! per control tick and applies the controller's latest command. In lockstep it is the clock
 //! master and advances only when the controller has answered the current tick.
 
+use clap::Parser;
 use ipc_types::alloc_count::{self, CountingAlloc};
 use ipc_types::bus::{Bus, Inbox, Topic};
 use ipc_types::can::CanBusFrame;
 use ipc_types::latency::LatencyHistogram;
-use ipc_types::process::{self, Args};
+use ipc_types::process;
 use ipc_types::{Actuation, Header, Outcome, PlantTiming, SensorFrame, Source, Truth};
 use plant_sim::can_io::SocketCanBus;
 use plant_sim::ecu::Ecu;
@@ -17,68 +18,87 @@ use std::time::Duration;
 #[global_allocator]
 static ALLOC: CountingAlloc = CountingAlloc;
 
-const HELP: &str = "\
-plant-sim — the truck plant simulator (truth, world, sensors, ECU side).
+/// The truck plant simulator (truth, world, sensors, ECU side).
+///
+/// It simulates the truck of section 2.3 and the scenario's world, publishes a sensor frame
+/// (GPS, wheel speed, IMU, radar) every control period and applies the controller's latest
+/// actuation. In lockstep (default) it waits for the controller's answer to every tick; with
+/// --realtime it runs on the wall clock from the controller's first answer on and, when no fresh
+/// command arrives for three periods, brings the truck to a controlled stop. Start the
+/// controller and the planner with the same SCENARIO and --run-id (or let `truck-sim run` do it).
+#[derive(Parser)]
+#[command(name = "plant-sim", verbatim_doc_comment, after_help = AFTER_HELP)]
+struct Cli {
+    /// The scenario (the same file for the controller and the planner)
+    #[arg(value_name = "SCENARIO.toml")]
+    scenario: PathBuf,
+    /// iceoryx2 services are truck/ID/...
+    #[arg(long, value_name = "ID", default_value = "manual")]
+    run_id: String,
+    /// Wall-clock mode (absolute-deadline loop on CLOCK_MONOTONIC)
+    #[arg(long)]
+    realtime: bool,
+    /// Override the scenario's seed
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// A recorder (truck-sim) subscribes too: wait for it as well
+    #[arg(long)]
+    recorder: bool,
+    /// Where the commands come from
+    ///
+    /// can: take the commands from CAN frames through the ECU model (bad counter or
+    /// checksum: ignored and counted; no valid command for three periods: controlled
+    /// stop) instead of the iceoryx2 actuation service. The frames come from --can
+    /// IFACE (SocketCAN) or, without it, from the iceoryx2 virtual bus that
+    /// truck-sim's CAN sender feeds.
+    #[arg(
+        long,
+        value_enum,
+        value_name = "FROM",
+        default_value = "iceoryx2",
+        verbatim_doc_comment
+    )]
+    actuation: ActuationFrom,
+    /// SocketCAN interface for --actuation can
+    #[arg(long, value_name = "IFACE")]
+    can: Option<String>,
+}
 
-USAGE:
-    plant-sim SCENARIO.toml [--run-id ID] [--realtime] [--seed N] [--recorder]
-              [--actuation iceoryx2|can] [--can IFACE]
+/// Where the plant takes its commands from (`--actuation`).
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ActuationFrom {
+    /// The iceoryx2 actuation service
+    Iceoryx2,
+    /// CAN frames through the ECU model
+    Can,
+}
 
-It simulates the truck of section 2.3 and the scenario's world, publishes a sensor frame
-(GPS, wheel speed, IMU, radar) every control period and applies the controller's latest
-actuation. In lockstep (default) it waits for the controller's answer to every tick; with
---realtime it runs on the wall clock from the controller's first answer on and, when no fresh
-command arrives for three periods, brings the truck to a controlled stop. Start the controller and the planner with the same
-SCENARIO and --run-id (or let `truck-sim run` do it).
+const AFTER_HELP: &str = "\
+Output:
+  stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
+  summary (outcome, sim time, goal error, collisions, wake-up p50/p99/max in realtime,
+  allocations after init); stderr: a progress line about once a second, errors.
 
-OPTIONS:
-    --run-id ID   iceoryx2 services are truck/ID/... (default: manual)
-    --realtime    wall-clock mode (absolute-deadline loop on CLOCK_MONOTONIC)
-    --seed N      override the scenario's seed
-    --recorder    a recorder (truck-sim) subscribes too: wait for it as well
-    --actuation can
-                  take the commands from CAN frames through the ECU model (bad counter or
-                  checksum: ignored and counted; no valid command for three periods:
-                  controlled stop) instead of the iceoryx2 actuation service. The frames come
-                  from --can IFACE (SocketCAN) or, without it, from the iceoryx2 virtual bus
-                  that truck-sim's CAN sender feeds
-    --can IFACE   SocketCAN interface for --actuation can
-    -h, --help    this text
-
-OUTPUT:
-    stdout: a start line (scenario, run id, mode, what it waits for) and, at the end, a
-    summary (outcome, sim time, goal error, collisions, wake-up p50/p99/max in realtime,
-    allocations after init); stderr: a progress line about once a second, errors.
-
-EXIT CODES:
-    0   the run ended with an outcome (goal reached, timeout, collision, ...), or
-        SIGINT/SIGTERM arrived
-    2   it could not start (bad arguments or scenario, no controller for 30 s), or the
-        controller is gone before the run ended (its process died: noticed within about
-        1 s; in lockstep also when it fell silent for 30 s)
+Exit codes:
+  0  the run ended with an outcome (goal reached, timeout, collision, ...), or
+     SIGINT/SIGTERM arrived
+  2  it could not start (bad arguments or scenario, no controller for 30 s), or the
+     controller is gone before the run ended (its process died: noticed within about
+     1 s; in lockstep also when it fell silent for 30 s)
 ";
 
 fn main() {
-    process::child_main(
-        "plant-sim",
-        HELP,
-        &["run-id", "seed", "actuation", "can"],
-        &["realtime", "recorder"],
-        run,
-    );
+    process::child_main("plant-sim", Cli::parse, run);
 }
 
-fn run(args: &Args) -> Result<(), String> {
-    let mut loaded =
-        config::load_scenario(&PathBuf::from(&args.positional[0])).map_err(|e| e.to_string())?;
-    if let Some(s) = args.value("seed") {
-        loaded.scenario.seed = s
-            .parse()
-            .map_err(|_| format!("--seed {s}: expected a whole number"))?;
+fn run(args: &Cli) -> Result<(), String> {
+    let mut loaded = config::load_scenario(&args.scenario).map_err(|e| e.to_string())?;
+    if let Some(s) = args.seed {
+        loaded.scenario.seed = s;
     }
-    let realtime = args.flag("realtime");
-    let rec = usize::from(args.flag("recorder"));
-    let run_id = args.value("run-id").unwrap_or("manual");
+    let realtime = args.realtime;
+    let rec = usize::from(args.recorder);
+    let run_id = args.run_id.as_str();
     println!(
         "plant-sim: scenario {}, seed {}, run id {run_id}, {} mode; waiting for the controller{} (30 s)",
         loaded.scenario.name,
@@ -100,10 +120,9 @@ fn run(args: &Args) -> Result<(), String> {
     let timing = bus
         .publisher::<PlantTiming>(Topic::PlantTiming)
         .map_err(|e| e.to_string())?;
-    let mut can_in = match args.value("actuation") {
-        None | Some("iceoryx2") => None,
-        Some("can") => Some(CanIn::new(&bus, args.value("can"), plant.period_ns())?),
-        Some(other) => return Err(format!("--actuation {other}: expected iceoryx2 or can")),
+    let mut can_in = match args.actuation {
+        ActuationFrom::Iceoryx2 => None,
+        ActuationFrom::Can => Some(CanIn::new(&bus, args.can.as_deref(), plant.period_ns())?),
     };
     sensors
         .wait_for_subscribers(1 + rec, Duration::from_secs(30))
