@@ -1,13 +1,13 @@
 //! `truck-sim campaign`: runs every scenario of a folder as `truck-sim run` child processes, J at
 //! a time, reads each run's report.json, keeps the output of the runs that did not reach their
-//! goal, and writes `OUT/campaign.json` (contract in INTERFACES.md); `campaign merge` combines
-//! the campaign.json files of shards.
+//! goal, and writes `OUT/campaign.json` (contract in INTERFACES.md); `campaign merge`
+//! (`campaign/merge.rs`) combines the campaign.json files of shards.
 //!
 //! The runner reads only what a run wrote: a report that is missing, unparsable or lacks a
 //! field the campaign needs makes that run `aborted`, with the reason in its row; nothing is
 //! defaulted to a good value.
 
-use crate::cli::{CampaignArgs, CampaignCommand, MergeArgs};
+use crate::cli::{CampaignArgs, CampaignCommand};
 use crate::generate::{self, default_jobs};
 use ipc_types::process;
 use serde::{Deserialize, Serialize};
@@ -18,6 +18,9 @@ use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+mod merge;
+use merge::merge;
 
 /// The outcomes every campaign.json lists, in this order (others a run reports are added).
 pub const OUTCOMES: [&str; 5] = ["goal_reached", "timeout", "collision", "no_path", "aborted"];
@@ -880,126 +883,5 @@ pub fn table(c: &CampaignJson) -> String {
     s
 }
 
-/// `truck-sim campaign merge OUT1 OUT2 ... --out OUT`.
-fn merge(args: &MergeArgs) -> i32 {
-    let out = args.out.as_str();
-    let inputs = &args.inputs;
-    let mut parts = Vec::new();
-    for d in inputs {
-        let p = Path::new(d).join("campaign.json");
-        let text = match std::fs::read_to_string(&p) {
-            Ok(t) => t,
-            Err(e) => return usage(&format!("cannot read {}: {e}", p.display())),
-        };
-        match serde_json::from_str::<CampaignJson>(&text) {
-            Ok(c) => parts.push(c),
-            Err(e) => return usage(&format!("{} is not a campaign.json: {e}", p.display())),
-        }
-    }
-    let controller = parts[0].controller.clone();
-    let method = parts[0].method.clone();
-    if let Some(p) = parts
-        .iter()
-        .position(|c| c.controller != controller || c.method != method)
-    {
-        return usage(&format!(
-            "{} ran controller {} (method {:?}), {} ran {} ({:?}): merge campaigns of one set-up",
-            inputs[0], controller, method, inputs[p], parts[p].controller, parts[p].method
-        ));
-    }
-    let mut seen: BTreeMap<String, &str> = BTreeMap::new();
-    let mut rows = Vec::new();
-    let mut failures = Vec::new();
-    for (c, d) in parts.iter().zip(inputs) {
-        for r in &c.rows {
-            if let Some(other) = seen.insert(r.file.clone(), d) {
-                return usage(&format!("{} ran in both {other} and {d}", r.file));
-            }
-            rows.push(r.clone());
-        }
-        failures.extend(c.failures.iter().cloned());
-    }
-    let mut sources: Vec<&str> = parts.iter().map(|c| c.source.as_str()).collect();
-    sources.dedup();
-    let mut c = summarise(
-        rows,
-        failures,
-        &controller,
-        method,
-        parts.iter().map(|c| c.wall_s).sum(),
-        parts[0].jobs,
-        sources.join(", "),
-        None,
-        parts.iter().map(|c| c.planned).sum(),
-        parts.iter().any(|c| c.interrupted),
-    );
-    c.merged_from = inputs.to_vec();
-    if let Err(e) = std::fs::create_dir_all(out) {
-        return usage(&format!("cannot create {out}: {e}"));
-    }
-    let path = Path::new(out).join("campaign.json");
-    let json = serde_json::to_string_pretty(&c).expect("campaign.json serializes");
-    if let Err(e) = std::fs::write(&path, json + "\n") {
-        eprintln!("truck-sim: cannot write {}: {e}", path.display());
-        return 1;
-    }
-    print!("{}", table(&c));
-    println!(
-        "  wrote {} (merged from {})",
-        path.display(),
-        inputs.join(", ")
-    );
-    if c.rows.iter().any(|r| r.outcome == "aborted") || c.interrupted {
-        1
-    } else {
-        0
-    }
-}
-
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn shards_are_contiguous_equal_slices_that_cover_everything() {
-        for total in [0, 1, 7, 30, 200] {
-            for n in 1..=9 {
-                let mut next = 0;
-                for k in 1..=n {
-                    let (r, _) = shard_range(&format!("{k}/{n}"), total).unwrap();
-                    assert_eq!(r.start, next);
-                    assert!(r.len() <= total / n + 1 && r.len() + 1 >= total / n);
-                    next = r.end;
-                }
-                assert_eq!(next, total);
-            }
-        }
-        assert!(shard_range("0/3", 10).is_err());
-        assert!(shard_range("4/3", 10).is_err());
-        assert!(shard_range("x", 10).is_err());
-    }
-
-    #[test]
-    fn a_report_without_a_needed_field_is_an_error_not_a_default() {
-        let dir = std::env::temp_dir().join(format!("campaign-unit-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("report.json");
-        let good = r#"{"scenario": "s", "outcome": "goal_reached", "sim_time_s": 3.0,
-            "min_clearance_m": null, "collisions": 0, "collisions_at_fault": 0,
-            "controller": {"step_us": {"p99": 5.0, "max": 9.0}},
-            "planner": {"solve_ms": {"max": 2.0}}}"#;
-        std::fs::write(&p, good).unwrap();
-        let (o, r) = read_report(&p).unwrap();
-        assert_eq!(o, "goal_reached");
-        assert_eq!(r.min_clearance_m, None);
-        assert_eq!(r.tick_us_max, Some(9.0));
-        std::fs::write(&p, good.replace("\"collisions_at_fault\": 0,", "")).unwrap();
-        let e = read_report(&p).unwrap_err();
-        assert!(e.contains("collisions_at_fault"), "{e}");
-        std::fs::write(&p, "{").unwrap();
-        assert!(read_report(&p).is_err());
-        std::fs::remove_file(&p).unwrap();
-        assert!(read_report(&p).unwrap_err().contains("no report.json"));
-        let _ = std::fs::remove_dir_all(&dir);
-    }
-}
+mod tests;

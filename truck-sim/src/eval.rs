@@ -1,6 +1,7 @@
 //! The evaluation side of a run: collects what the recorder receives (truth, controller state,
-//! timings, paths), and turns it into `report.json`, the human summary and `trajectory.svg`.
-//! It reads the truth; nothing here is ever fed back to the controller or the planner.
+//! timings, paths), and turns it into `report.json`, the human summary (`eval/summary.rs`) and
+//! `trajectory.svg` (`eval/svg.rs`). It reads the truth; nothing here is ever fed back to the
+//! controller or the planner.
 
 use config::Loaded;
 use controller::path::TrackedPath;
@@ -10,7 +11,11 @@ use ipc_types::{
     PlantTiming, SupervisorReason, Truth,
 };
 use serde::Serialize;
-use std::fmt::Write as _;
+
+mod summary;
+mod svg;
+pub use summary::summary;
+pub use svg::trajectory_svg;
 
 /// One tick of the true trajectory.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -205,17 +210,6 @@ impl RunRecord {
             self.scp_build_ns.push(t.scp_build_ns);
             self.scp_qp_ns.push(t.scp_qp_ns);
         }
-    }
-}
-
-/// `, wake-up p50 … µs, p99 … µs, max … µs` (realtime), nothing in lockstep.
-fn wakeup_text(p: &Option<Percentiles>) -> String {
-    match p {
-        Some(p) => format!(
-            ", wake-up p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
-            p.p50, p.p99, p.max
-        ),
-        None => String::new(),
     }
 }
 
@@ -850,292 +844,6 @@ pub fn build_report(
             frames: rec.can_frames,
         },
     }
-}
-
-/// The human summary printed at the end of `truck-sim run`.
-pub fn summary(r: &Report) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "{}: {} after {:.1} s sim ({} mode, {} controller, seed {})",
-        r.scenario, r.outcome, r.sim_time_s, r.mode, r.controller_kind, r.seed
-    );
-    if let Some(a) = &r.abort_reason {
-        let _ = writeln!(s, "  aborted: {a}");
-    }
-    if r.outcome == Outcome::NoPath.as_str() {
-        let _ = writeln!(
-            s,
-            "  no path: the planner found no safe path to the goal over the map as known ({} no_path answers: the request and every retry of [controller.replan] no_path_retries); the truck held still",
-            r.planner.no_path
-        );
-    }
-    let _ = writeln!(
-        s,
-        "  goal error {:.2} m, {:.3} rad, {:.2} m/s | driven {:.1} m | min clearance {:.2} m (static {}, moving {}) | collisions {} ({} at fault)",
-        r.goal_error.position_m,
-        r.goal_error.heading_rad,
-        r.goal_error.speed_mps,
-        r.path_length_m,
-        r.min_clearance_m,
-        clearance_text(r.min_clearance_static_m),
-        clearance_text(r.min_clearance_moving_m),
-        r.collisions,
-        r.collisions_at_fault
-    );
-    let _ = writeln!(
-        s,
-        "  controller {} ticks at {} Hz: step p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs{} | deadline misses {} | allocations after init {} ({} iceoryx2 loans from the fixed pool)",
-        r.controller.ticks,
-        r.controller.rate_hz,
-        r.controller.step_us.p50,
-        r.controller.step_us.p99,
-        r.controller.step_us.max,
-        wakeup_text(&r.controller.wakeup_latency_us),
-        r.controller.deadline_misses,
-        r.controller.allocations_after_init,
-        r.controller.iceoryx2_pool_takes
-    );
-    let _ = writeln!(
-        s,
-        "  plant-sim: {} periods{} | allocations after init {}",
-        r.plant.periods,
-        wakeup_text(&r.plant.wakeup_latency_us),
-        r.plant.allocations_after_init
-    );
-    let c = &r.controller;
-    let sr = &c.supervisor_reasons;
-    let _ = writeln!(
-        s,
-        "  safety supervisor: {} interventions (static {}, candidate {}, moving {}; {} evasions), {} ticks overriding",
-        c.supervisor_interventions,
-        sr.static_obstacle,
-        sr.candidate,
-        sr.moving,
-        c.supervisor_evasions,
-        c.supervisor_active_ticks
-    );
-    let _ = write!(
-        s,
-        "  stages p50 / p99 / max [µs]: estimator {}",
-        c.estimator_us.text()
-    );
-    if r.controller_kind == "mpc" {
-        let _ = write!(
-            s,
-            " | MPC preparation {} | QP build {} | QP solve {} | method selection ",
-            c.mpc_prepare_us.text(),
-            c.qp_build_us.text(),
-            c.qp_solve_us.text()
-        );
-        if c.method_selection_ticks == 0 {
-            s.push_str("none");
-        } else {
-            let _ = write!(
-                s,
-                "{} on {} ticks",
-                c.method_selection_us.text(),
-                c.method_selection_ticks
-            );
-        }
-    }
-    let _ = write!(s, " | supervisor {}", c.supervisor_us.text());
-    s.push('\n');
-    let pl = &r.planner;
-    let _ = writeln!(
-        s,
-        "  planner {} requests, {} replans: solve p50 {:.1} ms, max {:.1} ms (of it at p50 / max: search {}, SCP build {}, clarabel {} ms)",
-        pl.requests,
-        pl.replans,
-        pl.solve_ms.p50,
-        pl.solve_ms.max,
-        pl.search_ms.text(),
-        pl.scp_build_ms.text(),
-        pl.scp_qp_ms.text()
-    );
-    let _ = writeln!(
-        s,
-        "  estimator position RMSE {:.2} m, heading RMSE {:.3} rad | map {}/{} obstacles, {} duplicates, {} false | tracks {}/{} moving",
-        r.estimator.position_rmse_m,
-        r.estimator.heading_rmse_rad,
-        r.estimator.map_obstacles_found,
-        r.estimator.map_obstacles_true,
-        r.estimator.map_duplicates,
-        r.estimator.map_false,
-        r.estimator.tracking.moving_obstacles_tracked,
-        r.estimator.tracking.moving_obstacles_seen
-    );
-    let _ = writeln!(
-        s,
-        "  path tracking lateral RMS {:.3} m, max {:.2} m (of the estimate: {:.3} m, {:.2} m) | CAN frames {}",
-        r.tracking.lateral_rms_m,
-        r.tracking.lateral_max_m,
-        r.tracking.estimate_lateral_rms_m,
-        r.tracking.estimate_lateral_max_m,
-        r.can.frames
-    );
-    if r.controller_kind == "mpc" {
-        let m = r.controller.method_ticks;
-        let _ = writeln!(
-            s,
-            "  moving-obstacle methods engaged (ticks, method {}): 1 pass behind {}, 2 yield {}, 3 pass ahead {}, 4 time-varying {}",
-            r.controller.moving_obstacle_method, m[0], m[1], m[2], m[3]
-        );
-    }
-    s
-}
-
-/// A clearance for the summary line: two decimals, or "none" when no obstacle of that kind was
-/// there (infinite).
-fn clearance_text(c: f64) -> String {
-    if c.is_finite() {
-        format!("{c:.2}")
-    } else {
-        "none".into()
-    }
-}
-
-/// `trajectory.svg`: map bounds, obstacles (moving ones with their tracks), planned paths, the
-/// executed true path and the truck's footprint every few seconds.
-pub fn trajectory_svg(loaded: &Loaded, rec: &RunRecord) -> String {
-    let m = &loaded.scenario.map;
-    let w_m = m.x_max - m.x_min;
-    let h_m = m.y_max - m.y_min;
-    let scale = 1000.0 / w_m.max(h_m);
-    let (w, h) = (w_m * scale + 40.0, h_m * scale + 80.0);
-    let px = |x: f64| (x - m.x_min) * scale + 20.0;
-    let py = |y: f64| (m.y_max - y) * scale + 20.0;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="sans-serif" font-size="14">"#
-    );
-    let _ = writeln!(
-        s,
-        r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#fafafa" stroke="#333"/>"##,
-        px(m.x_min),
-        py(m.y_max),
-        w_m * scale,
-        h_m * scale
-    );
-    for o in &loaded.scenario.static_obstacles {
-        let _ = writeln!(
-            s,
-            r##"<circle cx="{:.1}" cy="{:.1}" r="{:.1}" fill="#999" stroke="#444"/>"##,
-            px(o.x),
-            py(o.y),
-            o.radius * scale
-        );
-    }
-    // Moving obstacles: their tracks and last positions.
-    let n_moving = loaded.scenario.moving_obstacles.len();
-    let first_moving = loaded.scenario.static_obstacles.len() as u32;
-    for k in 0..n_moving as u32 {
-        let id = first_moving + k;
-        let pts: Vec<String> = rec
-            .moving
-            .iter()
-            .filter(|(i, _, _)| *i == id)
-            .map(|(_, x, y)| format!("{:.1},{:.1}", px(*x), py(*y)))
-            .collect();
-        if let Some(last) = pts.last() {
-            let _ = writeln!(
-                s,
-                r##"<polyline points="{}" fill="none" stroke="#d62728" stroke-dasharray="4 3"/>"##,
-                pts.join(" ")
-            );
-            let (cx, cy) = last.split_once(',').unwrap_or(("0", "0"));
-            let r = loaded.scenario.moving_obstacles[k as usize].radius * scale;
-            let _ = writeln!(
-                s,
-                r##"<circle cx="{cx}" cy="{cy}" r="{r:.1}" fill="#d6272855" stroke="#d62728"/>"##
-            );
-        }
-    }
-    let colours = [
-        "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
-    ];
-    for (i, p) in rec.paths.iter().enumerate() {
-        let pts: Vec<String> = p
-            .iter()
-            .map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(*y)))
-            .collect();
-        let _ = writeln!(
-            s,
-            r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="1.5" stroke-dasharray="6 4" opacity="0.8"/>"#,
-            pts.join(" "),
-            colours[i % colours.len()]
-        );
-    }
-    // Footprint every 3 s.
-    let fp = loaded.params.vehicle.footprint();
-    let every = (3.0 * loaded.params.controller.rate_hz) as usize;
-    for p in rec.truth.iter().step_by(every.max(1)) {
-        let (sn, cs) = p.psi.sin_cos();
-        let corners = [
-            (fp.front_m, fp.half_width_m),
-            (fp.front_m, -fp.half_width_m),
-            (-fp.rear_m, -fp.half_width_m),
-            (-fp.rear_m, fp.half_width_m),
-        ];
-        let pts: Vec<String> = corners
-            .iter()
-            .map(|(a, b)| {
-                let x = p.x + a * cs - b * sn;
-                let y = p.y + a * sn + b * cs;
-                format!("{:.1},{:.1}", px(x), py(y))
-            })
-            .collect();
-        let _ = writeln!(
-            s,
-            r##"<polygon points="{}" fill="#ff7f0e33" stroke="#ff7f0e"/>"##,
-            pts.join(" ")
-        );
-    }
-    let pts: Vec<String> = rec
-        .truth
-        .iter()
-        .map(|p| format!("{:.1},{:.1}", px(p.x), py(p.y)))
-        .collect();
-    let _ = writeln!(
-        s,
-        r##"<polyline points="{}" fill="none" stroke="#000" stroke-width="2"/>"##,
-        pts.join(" ")
-    );
-    let g = &loaded.scenario.goal;
-    let st = &loaded.scenario.start;
-    let _ = writeln!(
-        s,
-        r##"<circle cx="{:.1}" cy="{:.1}" r="5" fill="#2ca02c"/><circle cx="{:.1}" cy="{:.1}" r="5" fill="#1f77b4"/>"##,
-        px(st.x),
-        py(st.y),
-        px(g.x),
-        py(g.y)
-    );
-    // Where the safety supervisor started a stop: a magenta cross.
-    for &(x, y, _) in &rec.supervisor_marks {
-        let (cx, cy) = (px(x), py(y));
-        let _ = writeln!(
-            s,
-            r##"<path d="M{:.1},{:.1} l12,12 m0,-12 l-12,12" stroke="#d62ad6" stroke-width="3"/>"##,
-            cx - 6.0,
-            cy - 6.0
-        );
-    }
-    let _ = writeln!(
-        s,
-        r##"<text x="20" y="{:.0}">{}: black executed (true) path, orange footprint every 3 s, dashed planned paths, magenta cross a supervisor stop,</text>"##,
-        h - 38.0,
-        loaded.scenario.name
-    );
-    let _ = writeln!(
-        s,
-        r##"<text x="20" y="{:.0}">grey static obstacles, red moving obstacles and their tracks, green start, blue goal; 1 m = {:.1} px</text>"##,
-        h - 18.0,
-        scale
-    );
-    s.push_str("</svg>\n");
-    s
 }
 
 #[cfg(test)]

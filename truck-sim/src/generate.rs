@@ -1,6 +1,6 @@
 //! `truck-sim generate`: random obstacle fields from the distributions documented in the
 //! README ("Generated fields"), each labelled feasible or infeasible by the planner's own
-//! hybrid A* search.
+//! hybrid A* search (the label: `generate/feasibility.rs`).
 //!
 //! Field `i` of seed `S` is drawn from its own stream (`plant_sim::rng::Rng::stream(S, i)`, the
 //! plant's xoshiro256\*\*, so a dependency update cannot change a field), and every number is
@@ -8,10 +8,7 @@
 //! gives the same files, whatever the count, and the checks see exactly what the file says.
 
 use ipc_types::geometry::{wrap_angle, Footprint};
-use ipc_types::msg::Pose;
 use planner::collision::{Bounds, Circle, Cover};
-use planner::search::SearchError;
-use planner::HighLevelPlanner;
 use plant_sim::rng::Rng;
 use serde::Serialize;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -20,6 +17,9 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
+
+mod feasibility;
+use feasibility::{mover_reaches_the_start, Feasibility};
 
 /// Map of every generated field [m]: 160 m × 100 m.
 pub const MAP: Bounds = Bounds {
@@ -671,114 +671,6 @@ struct FieldsFile<'a> {
     fields: &'a [FieldLabel],
 }
 
-/// Two planners for the feasibility search: the configured margin, and none.
-struct Feasibility {
-    with_margin: HighLevelPlanner,
-    no_margin: HighLevelPlanner,
-    margin: f64,
-}
-
-impl Feasibility {
-    fn new(params: &config::Params, map: &config::MapBounds) -> Result<Self, String> {
-        let mut p = params.clone();
-        p.planner.max_expansions = FEASIBILITY_EXPANSIONS;
-        let with_margin = HighLevelPlanner::new(&p, map).map_err(|e| e.to_string())?;
-        p.planner.margin_m = 0.0;
-        p.planner.accept_clearance_m = 0.0;
-        let no_margin = HighLevelPlanner::new(&p, map).map_err(|e| e.to_string())?;
-        Ok(Self {
-            with_margin,
-            no_margin,
-            margin: params.planner.margin_m,
-        })
-    }
-
-    /// The hybrid A* search of the planner's warm start from start to goal over every static
-    /// obstacle and every standing (constant-position) mover.
-    fn check(&mut self, l: &config::Loaded) -> (bool, String, Option<f64>) {
-        let s = &l.scenario;
-        let mut obs: Vec<Circle> = s
-            .static_obstacles
-            .iter()
-            .map(|o| Circle {
-                x: o.x,
-                y: o.y,
-                r: o.radius,
-            })
-            .collect();
-        obs.extend(
-            s.moving_obstacles
-                .iter()
-                .filter(|m| m.model == config::ObstacleModel::ConstantPosition)
-                .map(|m| Circle {
-                    x: m.x,
-                    y: m.y,
-                    r: m.radius,
-                }),
-        );
-        let start = Pose {
-            x: s.start.x,
-            y: s.start.y,
-            heading: s.start.heading,
-            speed: s.start.speed,
-        };
-        let goal = Pose {
-            x: s.goal.x,
-            y: s.goal.y,
-            heading: s.goal.heading,
-            speed: s.goal.speed,
-        };
-        let deadline = || Instant::now() + Duration::from_secs_f64(FEASIBILITY_DEADLINE_S);
-        let length = |t: &[planner::warm::TimedSample]| {
-            t.windows(2)
-                .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
-                .sum::<f64>()
-        };
-        let what = |e: SearchError| match e {
-            SearchError::StartBlocked => "the start pose is blocked",
-            SearchError::GoalBlocked => "the goal pose is blocked",
-            SearchError::NotFound => "no path",
-            SearchError::OutOfTime => "undecided (out of time)",
-        };
-        match self
-            .with_margin
-            .warm_start(&start, 0.0, &goal, &obs, 1.0, None, deadline())
-        {
-            Ok((_, timed)) => {
-                let len = r3(length(&timed));
-                (
-                    true,
-                    format!(
-                        "hybrid A* path of {len:.1} m with the planner's {} m margin",
-                        self.margin
-                    ),
-                    Some(len),
-                )
-            }
-            Err(e) => {
-                let first = format!(
-                    "{} with the planner's {} m margin ({} expansions, {} s)",
-                    what(e),
-                    self.margin,
-                    FEASIBILITY_EXPANSIONS,
-                    FEASIBILITY_DEADLINE_S
-                );
-                let second = match self
-                    .no_margin
-                    .warm_start(&start, 0.0, &goal, &obs, 1.0, None, deadline())
-                {
-                    Ok((_, timed)) => format!(
-                        "a path of {:.1} m exists with no margin: the gaps are narrower than the margin",
-                        length(&timed)
-                    ),
-                    Err(e2) => format!("{} with no margin either", what(e2)),
-                };
-                (false, format!("{first}; {second}"), None)
-            }
-        }
-    }
-}
-
 /// Default parameters (the compiled-in `config/` files).
 pub fn default_params() -> config::Params {
     let text = "name = \"defaults\"\nseed = 0\nduration_s = 1.0\n[map]\nx_min = 0.0\nx_max = 10.0\ny_min = 0.0\ny_max = 10.0\n[start]\nx = 1.0\ny = 1.0\nheading = 0.0\n[goal]\nx = 9.0\ny = 9.0\nheading = 0.0\n";
@@ -939,33 +831,6 @@ fn one_field(
     })
 }
 
-/// A moving obstacle whose motion reaches the truck's footprint at its start pose within this
-/// long makes a field infeasible: the truck stands still for its first ~1.2 s (position
-/// estimate), its tracks need about 1 s of detections, and no controller acts sooner [s].
-pub const START_REACTION_S: f64 = 2.0;
-
-/// The reason a field is infeasible because a moving obstacle runs into the standing truck at
-/// its start within [`START_REACTION_S`] (`None` when none does).
-fn mover_reaches_the_start(l: &config::Loaded) -> Option<String> {
-    let world = plant_sim::world::World::new(&l.scenario).ok()?;
-    let fp = l.params.vehicle.footprint();
-    let st = &l.scenario.start;
-    let steps = (START_REACTION_S / 0.01).round() as usize;
-    for (i, spec) in world.specs().iter().enumerate().filter(|(_, s)| s.moving) {
-        for k in 0..=steps {
-            let t = k as f64 * 0.01;
-            let o = spec.state_at(t);
-            if o.active && fp.circle_clearance(st.x, st.y, st.heading, o.x, o.y, o.radius) < 0.0 {
-                return Some(format!(
-                    "moving obstacle {i} runs into the truck standing at its start at t = {t:.2} s, \
-                     before it can react ({START_REACTION_S} s)"
-                ));
-            }
-        }
-    }
-    None
-}
-
 /// `truck-sim generate OUTDIR --count N --seed S [--moving] [--jobs J]`.
 pub fn command(args: &crate::cli::GenerateArgs) -> i32 {
     let dir = &args.dir;
@@ -1010,115 +875,4 @@ pub fn default_jobs() -> usize {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn same_seed_and_index_draw_the_same_field_and_keep_the_poses_clear() {
-        let params = default_params();
-        let chk = Checker::new(&params);
-        for i in 0..40 {
-            let a = toml_text(&draw_field(5, i, true, &chk), "x");
-            let b = toml_text(&draw_field(5, i, true, &chk), "x");
-            assert_eq!(a, b);
-            let l = config::load_scenario_str(&a, "t").unwrap();
-            let fp = params.vehicle.footprint();
-            for o in &l.scenario.static_obstacles {
-                for (x, y, h) in [
-                    (
-                        l.scenario.start.x,
-                        l.scenario.start.y,
-                        l.scenario.start.heading,
-                    ),
-                    (
-                        l.scenario.goal.x,
-                        l.scenario.goal.y,
-                        l.scenario.goal.heading,
-                    ),
-                ] {
-                    assert!(fp.circle_clearance(x, y, h, o.x, o.y, o.radius) >= POSE_CLEARANCE_M);
-                }
-            }
-            let s = &l.scenario.start;
-            for m in &l.scenario.moving_obstacles {
-                assert!(
-                    fp.circle_clearance(s.x, s.y, s.heading, m.x, m.y, m.radius)
-                        >= MOVER_CLEARANCE_M
-                );
-            }
-            let n = l.scenario.static_obstacles.len();
-            assert!((4..=18).contains(&n), "{n}");
-        }
-        let a = toml_text(&draw_field(5, 0, false, &chk), "x");
-        let b = toml_text(&draw_field(6, 0, false, &chk), "x");
-        assert_ne!(a, b);
-    }
-
-    #[test]
-    fn a_goal_inside_a_closed_ring_of_obstacles_is_infeasible_and_an_open_field_is_not() {
-        let params = default_params();
-        let map = config::MapBounds {
-            x_min: MAP.x_min,
-            x_max: MAP.x_max,
-            y_min: MAP.y_min,
-            y_max: MAP.y_max,
-            origin_lat: 59.0,
-            origin_lon: 17.0,
-        };
-        let mut feas = Feasibility::new(&params, &map).unwrap();
-        let mut text = String::from(
-            "name = \"ring\"\nseed = 1\nduration_s = 10.0\n[map]\nx_min = 0.0\nx_max = 160.0\ny_min = -50.0\ny_max = 50.0\n[start]\nx = 10.0\ny = 0.0\nheading = 0.0\n[goal]\nx = 100.0\ny = 0.0\nheading = 0.0\n",
-        );
-        let open = config::load_scenario_str(&text, "open").unwrap();
-        let (ok, why, len) = feas.check(&open);
-        assert!(ok, "{why}");
-        assert!(len.unwrap() >= 90.0);
-        for k in 0..16 {
-            let a = k as f64 * std::f64::consts::TAU / 16.0;
-            text.push_str(&format!(
-                "[[static_obstacle]]\nx = {:.3}\ny = {:.3}\nradius = 3.0\n",
-                100.0 + 12.0 * a.cos(),
-                12.0 * a.sin()
-            ));
-        }
-        let ring = config::load_scenario_str(&text, "ring").unwrap();
-        let (ok, why, len) = feas.check(&ring);
-        assert!(!ok && len.is_none());
-        assert!(why.contains("no margin either"), "{why}");
-    }
-
-    #[test]
-    fn a_mover_that_runs_into_the_standing_start_at_once_makes_a_field_infeasible() {
-        let base = "name = \"m\"\nseed = 1\nduration_s = 10.0\n[map]\nx_min = 0.0\nx_max = 160.0\ny_min = -50.0\ny_max = 50.0\n[start]\nx = 10.0\ny = 0.0\nheading = 0.0\n[goal]\nx = 100.0\ny = 0.0\nheading = 0.0\n";
-        // A 1 m mover 4 m left of the truck's middle, crossing at 3 m/s: contact at 0.75 s (half width 1.25 m).
-        let mover = |start: f64| {
-            format!(
-                "[[moving_obstacle]]\nx = 12.0\ny = 4.5\nheading = -1.5708\nspeed = 3.0\nradius = 1.0\nmodel = \"constant_velocity\"\nturn_rate = 0.0\nstart_time_s = {start}\n"
-            )
-        };
-        let l = config::load_scenario_str(&format!("{base}{}", mover(0.0)), "m").unwrap();
-        let why = mover_reaches_the_start(&l).expect("infeasible");
-        assert!(
-            why.contains("moving obstacle 0") && why.contains("t = 0.75 s"),
-            "{why}"
-        );
-        // The same mover appearing 3 s later, after the truck could react: not this rule's.
-        let l = config::load_scenario_str(&format!("{base}{}", mover(3.0)), "m").unwrap();
-        assert_eq!(mover_reaches_the_start(&l), None);
-        // Nothing moving: never.
-        let l = config::load_scenario_str(base, "m").unwrap();
-        assert_eq!(mover_reaches_the_start(&l), None);
-    }
-
-    #[test]
-    fn overlap_stats_count_nested_and_overlapping_pairs() {
-        let c = |x, y, r| Circle { x, y, r };
-        let (n, o, g) = overlap_stats(&[
-            c(0.0, 0.0, 5.0),
-            c(1.0, 0.0, 2.0),
-            c(6.0, 0.0, 2.0),
-            c(30.0, 0.0, 1.0),
-        ]);
-        assert_eq!((n, o, g), (1, 1, 3));
-    }
-}
+mod tests;
