@@ -82,6 +82,13 @@
 //! warm-started with the previous tick's active set (the method selection's solve too; its own
 //! active set does not replace that hint).
 //!
+//! # Code
+//! This file holds the types, the set-up and the tick ([`LowLevelMpc::step`]) with its output;
+//! `prepare.rs` the tick's preparation (direction segment, reference, linearisation, static
+//! obstacle selection), `moving.rs` the moving obstacles and the re-planning logic (4.3.3,
+//! 4.3.6), `build.rs` the QP build, `tests.rs` the unit tests; the model, the obstacle planes,
+//! the reference and the solver are the public modules below.
+//!
 //! # Memory allocation
 //! [`LowLevelMpc::new`] allocates every buffer (sized from the horizon, the block count and the
 //! named capacities below); [`LowLevelMpc::step`] allocates nothing.
@@ -94,6 +101,7 @@ mod build;
 pub mod model;
 mod moving;
 pub mod obstacles;
+mod prepare;
 pub mod qp;
 pub mod reference;
 
@@ -102,7 +110,6 @@ use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use crate::mpc::reference::{PathCache, RefPoint, Segment};
 use config::controller::MovingObstacleMethod;
 use config::mpc::{MpcParams, MAX_MPC_HORIZON};
-use ipc_types::geometry::wrap_angle;
 use ipc_types::{
     Actuation, ActuationMode, EgoEstimate, MapSnapshot, PathMsg, PathStatus, TrackList, MAX_TRACKS,
 };
@@ -765,47 +772,6 @@ impl LowLevelMpc {
         self.controlled_stop(out, StopReason::SolverFailure, None, e)
     }
 
-    /// The direction segment to follow: the first one of a new path; the next one once the
-    /// truck stands within `cusp_tolerance_m` of the cusp that ends the current one.
-    fn follow_segment(&mut self, path: &PathMsg, changed: bool, e: &EgoEstimate) {
-        if changed {
-            self.seg_index = 0;
-        }
-        self.seg = self.path.segment(self.seg_index);
-        let end = |seg: Segment| {
-            let c = &path.points()[seg.hi];
-            (c.x, c.y)
-        };
-        self.cusp = end(self.seg);
-        if !self.seg.last
-            && e.pose.speed.abs() < CUSP_STOPPED_MPS
-            && self.cusp_reached(path, e.pose.x, e.pose.y)
-        {
-            self.seg_index += 1;
-            self.seg = self.path.segment(self.seg_index);
-            self.cusp = end(self.seg);
-            // The previous plan drove the other way: linearise about the new reference.
-            self.prev_valid = false;
-        }
-        // The last vRef on the segment's side of zero (a take-over seeded with a speed
-        // estimate's noise, or a cusp just passed).
-        self.u_last[iu::VREF] = self.along_segment(self.u_last[iu::VREF]);
-    }
-
-    /// True when (x, y) is within `cusp_tolerance_m` of the current segment's cusp, or past it
-    /// in the segment's direction of travel by at most [`CUSP_OVERSHOOT_M`].
-    fn cusp_reached(&self, path: &PathMsg, x: f64, y: f64) -> bool {
-        let (dx, dy) = (x - self.cusp.0, y - self.cusp.1);
-        let d = dx.hypot(dy);
-        if d <= self.p.cusp_tolerance_m {
-            return true;
-        }
-        let c = &path.points()[self.seg.hi];
-        let (sn, cs) = c.heading.sin_cos();
-        let along = f64::from(self.seg.dir) * (dx * cs + dy * sn);
-        d <= CUSP_OVERSHOOT_M && along > 0.0
-    }
-
     /// `v` inside the sign of the segment's direction (≥ 0 forward, ≤ 0 in reverse).
     #[inline]
     fn along_segment(&self, v: f64) -> f64 {
@@ -963,153 +929,6 @@ impl LowLevelMpc {
         )
     }
 
-    /// Fills `refs[0..=N]` (4.3.5); returns the signed lateral error.
-    /// Only the current direction segment is used: the reference ends at its cusp, standing.
-    fn build_reference(&mut self, path: &PathMsg, x0: &State) -> f64 {
-        let seg = self.seg;
-        let near = self.path.nearest(path, seg, x0[ix::X], x0[ix::Y]);
-        self.near_s = near.s;
-        let la = self.p.lookahead_min_m + self.p.lookahead_gain_s * x0[ix::V].abs();
-        let t0 = self.path.time_at_s(path, seg, near.s + la);
-        let mut prev_psi = x0[ix::PSI];
-        for k in 0..=self.n {
-            let mut r = self.path.sample_at_time(path, seg, t0 + k as f64 * self.h);
-            r.heading = prev_psi + wrap_angle(r.heading - prev_psi);
-            prev_psi = r.heading;
-            self.refs[k] = r;
-            self.refs_sc[k] = r.heading.sin_cos();
-        }
-        near.lateral
-    }
-
-    /// Input guess (shifted previous solution or the reference), roll-out and (A, B, d) per step.
-    fn linearise(&mut self, x0: &State, time_s: f64) {
-        // Standing while the path wants motion: linearising about the previous (standing) plan
-        // keeps the model at the standstill kink of the resistances (4.7), where it predicts
-        // that only a large vRef moves the truck, and the plan stays standing tick after tick.
-        // The reference inputs are the guess then.
-        // Short of a cusp by more than its tolerance the path wants motion too, however slow
-        // its profile is there (else the truck could wait just before the cusp).
-        let short_of_cusp = !self.seg.last
-            && (self.cusp.0 - x0[ix::X]).hypot(self.cusp.1 - x0[ix::Y]) > self.p.cusp_tolerance_m;
-        let want_motion = short_of_cusp
-            || (1..=self.n).any(|k| self.refs[k].speed.abs() > 2.0 * STANDING_SPEED_MPS);
-        let standing = x0[ix::V].abs() < STANDING_SPEED_MPS;
-        let shift = if self.prev_valid && !(standing && want_motion) {
-            (time_s - self.prev_time) / self.h
-        } else {
-            f64::INFINITY
-        };
-        for k in 0..self.n {
-            let idx = (shift + k as f64 + 1e-9).floor();
-            self.ubar[k] = if idx.is_finite() && idx >= 0.0 && (idx as usize) < self.n {
-                self.prev_u[idx as usize]
-            } else if self.prev_valid && shift.is_finite() && shift >= 0.0 {
-                self.prev_u[self.n - 1]
-            } else {
-                let r = &self.refs[k + 1];
-                Input::from([self.along_segment(r.speed), r.curvature, 0.0])
-            };
-        }
-        self.xbar[0] = *x0;
-        for k in 0..self.n {
-            let xk = self.xbar[k];
-            let u = self.ubar[k];
-            let mut guess = xk + self.model.f(&xk, &u) * self.h;
-            if !guess.iter().all(|v| v.is_finite()) {
-                guess = xk;
-            }
-            let (a, b, d) = match self.model.backward_euler(&guess, &u, self.h) {
-                Some(t) => t,
-                None => (MatA::identity(), MatB::zeros(), State::zeros()),
-            };
-            self.a_mats[k] = a;
-            self.b_mats[k] = b;
-            self.d_vecs[k] = d;
-            self.xbar[k + 1] = a * xk + b * u + d;
-        }
-        for k in 0..=self.n {
-            self.xbar_sc[k] = self.xbar[k][ix::PSI].sin_cos();
-        }
-    }
-
-    /// The nearest static obstacles within `obstacle_range_m`.
-    fn select_static(&mut self, map: &MapSnapshot, x0: &State) {
-        self.n_static = 0;
-        let cap = self.p.max_static_obstacles.min(MAX_QP_STATIC);
-        let mut dist = [f64::INFINITY; MAX_QP_STATIC];
-        let inflate = self.circle_r + self.p.static_margin_m;
-        for o in map.obstacles().iter() {
-            if !(finite(o.x) && finite(o.y) && finite(o.radius)) || o.radius < 0.0 {
-                continue;
-            }
-            let d = (o.x - x0[ix::X]).hypot(o.y - x0[ix::Y]) - o.radius;
-            if d > self.p.obstacle_range_m || cap == 0 {
-                continue;
-            }
-            // Insertion into the sorted list of the `cap` nearest.
-            let mut pos = self.n_static;
-            while pos > 0 && dist[pos - 1] > d {
-                pos -= 1;
-            }
-            if pos >= cap {
-                continue;
-            }
-            let end = if self.n_static < cap {
-                self.n_static += 1;
-                self.n_static - 1
-            } else {
-                cap - 1
-            };
-            let mut j = end;
-            while j > pos {
-                dist[j] = dist[j - 1];
-                self.static_sel[j] = self.static_sel[j - 1];
-                j -= 1;
-            }
-            dist[pos] = d;
-            self.static_sel[pos] = (o.x, o.y, o.radius + inflate);
-        }
-    }
-
-    /// The selected static obstacles that [`Self::push_obstacle_hyperplane`] gives a row at
-    /// some step (a covering circle at the linearisation point within `activation_m` of the
-    /// obstacle's inflated circle). The others get neither rows nor a slack variable: on
-    /// busy_road 10 obstacles are selected and 1–3 are near the plan, and each unused slack cost
-    /// a variable in every factorisation and one active-set change (its bound `s ≥ 0`) in every
-    /// solve. The QP's optimum is the same (such a slack is 0 at the optimum).
-    fn select_qp_static(&mut self) {
-        self.n_qp_static = 0;
-        for o in 0..self.n_static {
-            let (ox, oy, r) = self.static_sel[o];
-            let reach = r + self.p.activation_m;
-            let reach2 = reach * reach;
-            let near = (1..=self.n).any(|k| self.nearest_circle_at_lin(k, ox, oy).1 <= reach2);
-            if near {
-                self.qp_static[self.n_qp_static] = self.static_sel[o];
-                self.n_qp_static += 1;
-            }
-        }
-    }
-
-    /// True when the reference itself comes within `avoid_buffer_m` of a selected static
-    /// obstacle's inflated circle: the path does not leave the MPC room, so it tracks loosely.
-    fn reference_near_static(&self) -> bool {
-        let nc = self.p.footprint_circles.min(MAX_CIRCLES);
-        for &(ox, oy, r) in &self.static_sel[..self.n_static] {
-            let reach2 = (r + self.p.avoid_buffer_m).powi(2);
-            for k in 0..=self.n {
-                for i in 0..nc {
-                    let (cx, cy) = self.circle_at_ref(k, i);
-                    if (cx - ox).powi(2) + (cy - oy).powi(2) < reach2 {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
-    }
-
     /// The covering circle nearest to `(ox, oy)` at the linearisation point of step `k`, and
     /// its squared distance: the reach test of [`Self::push_obstacle_hyperplane`] and
     /// [`Self::select_qp_static`].
@@ -1147,196 +966,4 @@ impl LowLevelMpc {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use ipc_types::{MapObstacle, MotionModel, PathPoint, Track, MAX_PATH_POINTS};
-
-    fn mpc(method: &str) -> LowLevelMpc {
-        let text = format!(
-            "name = \"t\"\nseed = 1\nduration_s = 60.0\n[map]\nx_min = -50.0\nx_max = 250.0\n\
-             y_min = -100.0\ny_max = 100.0\n[start]\nx = 0.0\ny = 0.0\nheading = 0.0\n\
-             [goal]\nx = 150.0\ny = 0.0\nheading = 0.0\n[controller]\nkind = \"mpc\"\n\
-             moving_obstacle_method = {method}\n"
-        );
-        let loaded = config::load_scenario_str(&text, "t.toml").expect("scenario");
-        LowLevelMpc::new(&loaded.params).expect("mpc")
-    }
-
-    /// A straight path along `y` at 6 m/s, points every 0.5 m.
-    fn lane(y: f64) -> PathMsg {
-        let mut p = PathMsg {
-            request_id: 1,
-            status: PathStatus::NewPath,
-            ..Default::default()
-        };
-        let n = 400.min(MAX_PATH_POINTS);
-        for i in 0..n {
-            p.points[i] = PathPoint {
-                t: i as f64 * 0.5 / 6.0,
-                x: i as f64 * 0.5,
-                y,
-                heading: 0.0,
-                speed: 6.0,
-                curvature: 0.0,
-            };
-        }
-        p.count = n as u32;
-        p
-    }
-
-    fn track(x: f64, y: f64, heading: f64, speed: f64) -> TrackList {
-        let mut t = TrackList::default();
-        t.tracks[0] = Track {
-            x,
-            y,
-            heading,
-            speed,
-            radius: 1.0,
-            id: 7,
-            model: MotionModel::ConstantVelocity,
-            ..Default::default()
-        };
-        t.count = 1;
-        t
-    }
-
-    fn input<'a>(
-        x: f64,
-        y: f64,
-        v: f64,
-        path: &'a PathMsg,
-        map: &'a MapSnapshot,
-        tracks: &'a TrackList,
-        tick: u64,
-    ) -> MpcInput<'a> {
-        let mut estimate = EgoEstimate::default();
-        estimate.pose.x = x;
-        estimate.pose.y = y;
-        estimate.pose.speed = v;
-        MpcInput {
-            estimate,
-            path,
-            map,
-            tracks,
-            tick,
-            time_s: tick as f64 * 0.02,
-        }
-    }
-
-    #[test]
-    fn all_solves_of_a_tick_share_the_iteration_budget() {
-        // With `auto` a new conflict costs an extra candidate solve; with a tight budget the
-        // two solves together never use more than it.
-        let mut m = mpc("\"auto\"");
-        let budget = 12;
-        m.set_max_iterations(budget);
-        let path = lane(0.0);
-        let map = MapSnapshot::default();
-        let mut out = MpcOutput::default();
-        let mut two = 0;
-        for tick in 0..40u64 {
-            let t = tick as f64 * 0.02;
-            // Crossing from the left 20 m ahead, into the truck's way.
-            let tracks = track(20.0, 8.0 - 2.0 * t, -std::f64::consts::FRAC_PI_2, 2.0);
-            m.step(
-                &input(6.0 * t, 0.0, 6.0, &path, &map, &tracks, tick),
-                &mut out,
-            );
-            assert!(
-                out.iterations <= budget as u32,
-                "tick {tick}: {}",
-                out.iterations
-            );
-            if out.solves == 2 {
-                two += 1;
-            }
-        }
-        assert!(two > 0, "no tick evaluated a candidate method");
-    }
-
-    #[test]
-    fn selected_obstacles_far_from_the_plan_add_no_variable_and_change_nothing() {
-        // One obstacle beside the lane, within activation_m of the plan, and six within
-        // obstacle_range_m of the truck but 25 m to the side: the six are selected, get no
-        // row and (now) no slack, and the commands are those of the map without them.
-        let mut near = MapSnapshot::default();
-        near.obstacles[0] = MapObstacle {
-            x: 25.0,
-            y: 3.5,
-            radius: 1.0,
-            ..Default::default()
-        };
-        near.count = 1;
-        let mut crowded = near;
-        for i in 0..6 {
-            crowded.obstacles[1 + i] = MapObstacle {
-                x: 20.0 + 8.0 * i as f64,
-                y: if i % 2 == 0 { 25.0 } else { -25.0 },
-                radius: 1.0,
-                ..Default::default()
-            };
-        }
-        crowded.count = 7;
-        let path = lane(0.0);
-        let tracks = TrackList::default();
-        let (mut a, mut b) = (mpc("\"auto\""), mpc("\"auto\""));
-        let (mut oa, mut ob) = (MpcOutput::default(), MpcOutput::default());
-        for tick in 0..50u64 {
-            let x = 6.0 * tick as f64 * 0.02;
-            a.step(&input(x, 0.0, 6.0, &path, &near, &tracks, tick), &mut oa);
-            b.step(&input(x, 0.0, 6.0, &path, &crowded, &tracks, tick), &mut ob);
-            assert_eq!(oa.status, MpcStatus::Solved, "tick {tick}");
-            assert_eq!(b.n_static, 7, "tick {tick}: all seven are selected");
-            // State-limit slack, the near obstacle's slack, 8 blocks of 3 inputs.
-            assert_eq!((oa.qp_vars, ob.qp_vars), (26, 26), "tick {tick}");
-            assert_eq!(oa.qp_rows, ob.qp_rows, "tick {tick}");
-            assert_eq!(oa.actuation, ob.actuation, "tick {tick}");
-        }
-    }
-
-    #[test]
-    fn steering_rate_holds_at_every_step_with_rows_only_at_block_starts() {
-        // A 3.5 m lane change at 6 m/s asks for the steering rate's limit. The QP has the
-        // steering-rate rows only at the first step of each block; the solution must keep
-        // |c_d − c_k| ≤ T_steer ċ_max (+ the state slack) at every step all the same.
-        let mut m = mpc("\"auto\"");
-        let path = lane(3.5);
-        let (map, tracks) = (MapSnapshot::default(), TrackList::default());
-        let mut out = MpcOutput::default();
-        let mdl = m.model;
-        let cap = mdl.t_steer * mdl.max_curvature_rate;
-        let mut tightest: f64 = 0.0;
-        let mut est_c = 0.0;
-        for tick in 0..100u64 {
-            let mut inp = input(
-                6.0 * tick as f64 * 0.02,
-                0.0,
-                6.0,
-                &path,
-                &map,
-                &tracks,
-                tick,
-            );
-            inp.estimate.curvature = est_c;
-            m.step(&inp, &mut out);
-            assert_eq!(out.status, MpcStatus::Solved, "tick {tick}");
-            let s0 = m.sol[0];
-            let mut c = est_c.clamp(-mdl.max_curvature, mdl.max_curvature);
-            let r = m.h / mdl.t_steer;
-            for k in 1..=m.n {
-                let cd = m.sol_input(m.block_of[k - 1])[iu::CD];
-                c = (c + r * cd) / (1.0 + r);
-                let used = (cd - c).abs() / cap;
-                assert!(used <= 1.0 + s0 + 1e-7, "tick {tick} step {k}: {used}");
-                tightest = tightest.max(used);
-            }
-            // The truck follows its own curvature demand with the steering lag.
-            let cd0 = out.actuation.curvature_demand_1pm;
-            est_c += (cd0 - est_c) * (0.02 / mdl.t_steer);
-        }
-        assert!(
-            tightest > 0.9,
-            "the lane change never came near the limit: {tightest}"
-        );
-    }
-}
+mod tests;
