@@ -98,7 +98,7 @@ impl LowLevelMpc {
     /// The weights of the objective (4.3.4): looser while a moving obstacle is in the QP or the
     /// reference itself passes close to a static one.
     fn tracking_weights(&self) -> TrackingWeights {
-        let avoiding = self.n_moving > 0 || self.reference_near_static();
+        let avoiding = !self.moving_sel.is_empty() || self.reference_near_static();
         if avoiding {
             TrackingWeights {
                 lateral: self.p.avoid_w_lateral,
@@ -388,9 +388,8 @@ impl LowLevelMpc {
     /// Static obstacles: (4.9)–(4.14) at every step from the linearisation point.
     fn build_static_planes(&mut self) {
         let n = self.n;
-        let qp_static = self.qp_static;
-        let n_static = self.n_qp_static;
-        for (o, &(ox, oy, r)) in qp_static.iter().enumerate().take(n_static) {
+        for o in 0..self.qp_static.len() {
+            let (ox, oy, r) = self.qp_static[o];
             for k in 1..=n {
                 self.push_obstacle_hyperplane(k, 1 + o, ox, oy, r, None);
             }
@@ -401,9 +400,8 @@ impl LowLevelMpc {
     /// (4.9)–(4.14) at the other steps and for Method 4.
     fn build_moving_planes(&mut self, x0: &State) {
         let n = self.n;
-        let n_static = self.n_qp_static;
-        let n_moving = self.n_moving;
-        for j in 0..n_moving {
+        let n_static = self.qp_static.len();
+        for j in 0..self.moving_sel.len() {
             let si = self.moving_sel[j];
             let slack = 1 + n_static + j;
             let slot = self.slots[si];
@@ -414,7 +412,7 @@ impl LowLevelMpc {
             let (dir, lead) = if self.seg.dir < 0 {
                 (-1.0, -self.circle_off[0])
             } else {
-                (1.0, self.circle_off[self.n_circles - 1])
+                (1.0, self.circle_off[self.circle_off.len() - 1])
             };
             let passed =
                 |p1: (f64, f64)| dir * ((p1.0 - x0[ix::X]) * cs + (p1.1 - x0[ix::Y]) * sn) <= lead;
@@ -437,7 +435,7 @@ impl LowLevelMpc {
                 // passed, or P1 sits at its edge) says nothing useful about the avoidance: this
                 // step falls back to the single hyperplane of (4.9)–(4.14).
                 let plane = plane.filter(|pl| {
-                    (0..self.n_circles).all(|c| {
+                    (0..self.circle_off.len()).all(|c| {
                         let p = self.circle_at_lin(0, c);
                         pl.violation(p.0, p.1) <= 0.0
                     })
@@ -578,7 +576,7 @@ impl LowLevelMpc {
             None => {
                 let mut best = 0;
                 let mut worst = f64::NEG_INFINITY;
-                for i in 0..self.n_circles {
+                for i in 0..self.circle_off.len() {
                     let p = self.circle_at_lin(k, i);
                     let v = nx * p.0 + ny * p.1 - c;
                     if v > worst {
@@ -613,10 +611,11 @@ impl LowLevelMpc {
         self.slack_used[slack] = true;
         // Keyed by obstacle (static position among those with rows, or moving position after
         // all static ones) and step, so the hint follows the obstacle when rows before it change.
-        let obstacle = if slack <= self.n_qp_static {
+        let n_qp_static = self.qp_static.len();
+        let obstacle = if slack <= n_qp_static {
             slack - 1
         } else {
-            MAX_QP_STATIC + slack - 1 - self.n_qp_static
+            MAX_QP_STATIC + slack - 1 - n_qp_static
         };
         self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
     }

@@ -110,6 +110,7 @@ use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use crate::mpc::reference::{PathCache, RefPoint, Segment};
 use config::controller::MovingObstacleMethod;
 use config::mpc::{MpcParams, MAX_MPC_HORIZON};
+use heapless::Vec as HVec;
 use ipc_types::{
     Actuation, ActuationMode, EgoEstimate, MapSnapshot, PathMsg, PathStatus, TrackList, MAX_TRACKS,
 };
@@ -335,8 +336,8 @@ pub struct LowLevelMpc {
     block_len: [usize; MAX_MPC_HORIZON],
     block_start: [usize; MAX_MPC_HORIZON],
     block_of: [usize; MAX_MPC_HORIZON],
-    n_circles: usize,
-    circle_off: [f64; MAX_CIRCLES],
+    /// Offsets of the footprint's covering circles ahead of the rear axle [m], rear first.
+    circle_off: HVec<f64, MAX_CIRCLES>,
     circle_r: f64,
     front_m: f64,
     rear_m: f64,
@@ -367,16 +368,17 @@ pub struct LowLevelMpc {
     stopping: bool,
     path: PathCache,
     slots: [TrackSlot; MAX_TRACKS],
-    static_sel: [(f64, f64, f64); MAX_QP_STATIC],
-    n_static: usize,
+    /// The nearest static obstacles `(x, y, inflated radius)`, nearest first
+    /// ([`Self::select_static`]).
+    static_sel: HVec<(f64, f64, f64), MAX_QP_STATIC>,
     /// The selected static obstacles that get rows in the QP being built (and a slack each):
     /// those within `activation_m` of the plan at some step ([`Self::select_qp_static`]).
-    qp_static: [(f64, f64, f64); MAX_QP_STATIC],
-    n_qp_static: usize,
+    qp_static: HVec<(f64, f64, f64), MAX_QP_STATIC>,
     /// Obstacle slacks that some row of the QP being built refers to.
     slack_used: [bool; MAX_SLACKS],
-    moving_sel: [usize; MAX_QP_MOVING],
-    n_moving: usize,
+    /// Slots of the tracks with planes in the QP being built, nearest first
+    /// ([`Self::select_moving`]).
+    moving_sel: HVec<usize, MAX_QP_MOVING>,
     row_overflow: u32,
     near_s: f64,
     /// Index of the direction segment being followed (see [`reference`]).
@@ -405,6 +407,32 @@ fn row_key(kind: RowKind, major: usize, minor: usize) -> u32 {
 
 fn finite(x: f64) -> bool {
     x.is_finite()
+}
+
+/// Inserts `item`, at distance `d`, into `list` kept sorted by `dist` (its items' distances,
+/// nearest first, ties in arrival order) and at most `cap ≤ N` long: into a full list only when
+/// nearer than its farthest, which then drops out.
+fn insert_nearest<T, const N: usize>(
+    list: &mut HVec<T, N>,
+    dist: &mut HVec<f64, N>,
+    cap: usize,
+    d: f64,
+    item: T,
+) {
+    let mut pos = list.len();
+    while pos > 0 && dist[pos - 1] > d {
+        pos -= 1;
+    }
+    if pos >= cap {
+        return;
+    }
+    if list.len() >= cap {
+        list.pop();
+        dist.pop();
+    }
+    // Shorter than `cap ≤ N` now: neither insert can fail.
+    let _ = list.insert(pos, item);
+    let _ = dist.insert(pos, d);
 }
 
 impl LowLevelMpc {
@@ -460,9 +488,10 @@ impl LowLevelMpc {
         let fp = v.footprint();
         let len = fp.front_m + fp.rear_m;
         let seg = len / p.footprint_circles as f64;
-        let mut circle_off = [0.0; MAX_CIRCLES];
-        for (i, o) in circle_off.iter_mut().enumerate().take(p.footprint_circles) {
-            *o = -fp.rear_m + seg * (i as f64 + 0.5);
+        let mut circle_off = HVec::new();
+        for i in 0..p.footprint_circles {
+            // At most MAX_CIRCLES (checked above).
+            let _ = circle_off.push(-fp.rear_m + seg * (i as f64 + 0.5));
         }
         let circle_r = (0.5 * seg).hypot(fp.half_width_m);
 
@@ -480,7 +509,6 @@ impl LowLevelMpc {
             block_len,
             block_start,
             block_of,
-            n_circles: p.footprint_circles,
             circle_off,
             circle_r,
             front_m: fp.front_m,
@@ -510,13 +538,10 @@ impl LowLevelMpc {
             stopping: false,
             path: PathCache::default(),
             slots: [TrackSlot::default(); MAX_TRACKS],
-            static_sel: [(0.0, 0.0, 0.0); MAX_QP_STATIC],
-            n_static: 0,
-            qp_static: [(0.0, 0.0, 0.0); MAX_QP_STATIC],
-            n_qp_static: 0,
+            static_sel: HVec::new(),
+            qp_static: HVec::new(),
             slack_used: [false; MAX_SLACKS],
-            moving_sel: [0; MAX_QP_MOVING],
-            n_moving: 0,
+            moving_sel: HVec::new(),
             row_overflow: 0,
             near_s: 0.0,
             seg_index: 0,
@@ -561,7 +586,7 @@ impl LowLevelMpc {
 
     /// Radius of each footprint circle [m] and their offsets ahead of the rear axle [m].
     pub fn footprint_circles(&self) -> (f64, &[f64]) {
-        (self.circle_r, &self.circle_off[..self.n_circles])
+        (self.circle_r, &self.circle_off)
     }
 
     /// The direction segment of the path being followed (forward or reverse, up to a cusp or
@@ -799,7 +824,7 @@ impl LowLevelMpc {
     }
 
     fn ns(&self) -> usize {
-        1 + self.n_qp_static + self.n_moving
+        1 + self.qp_static.len() + self.moving_sel.len()
     }
 
     fn max_obstacle_slack(&self) -> f64 {
@@ -935,7 +960,7 @@ impl LowLevelMpc {
     fn nearest_circle_at_lin(&self, k: usize, ox: f64, oy: f64) -> (usize, f64) {
         let mut best = 0;
         let mut best_d2 = f64::INFINITY;
-        for c in 0..self.n_circles {
+        for c in 0..self.circle_off.len() {
             let p = self.circle_at_lin(k, c);
             let d2 = (p.0 - ox).powi(2) + (p.1 - oy).powi(2);
             if d2 < best_d2 {

@@ -7,8 +7,8 @@
 use super::obstacles::predict;
 use super::qp::QpStatus;
 use super::{
-    finite, LowLevelMpc, Method, MpcInput, MpcOutput, MAX_QP_MOVING, METHOD_SLACK_TOL,
-    STANDING_SPEED_MPS,
+    finite, insert_nearest, HVec, LowLevelMpc, Method, MpcInput, MpcOutput, MAX_QP_MOVING,
+    METHOD_SLACK_TOL, STANDING_SPEED_MPS,
 };
 use crate::mpc::model::{ix, State};
 use config::controller::MovingObstacleMethod;
@@ -29,7 +29,8 @@ pub(super) struct TrackSlot {
     /// A method is to be selected ([`LowLevelMpc::select_method`]).
     pub(super) pending: bool,
     /// Candidates of the selection in progress (`n_cands` valid, none in progress at 0), the
-    /// next one to evaluate and the scores of those evaluated.
+    /// next one to evaluate and the scores of those evaluated. Arrays with a count, not a
+    /// `heapless::Vec`: the slot stays `Copy` (the QP build copies it out of `slots`).
     pub(super) cands: [Method; 4],
     pub(super) n_cands: usize,
     pub(super) eval_idx: usize,
@@ -127,7 +128,7 @@ impl LowLevelMpc {
                 let po = predict(&t, k as f64 * self.h);
                 self.slots[si].pred[k] = po;
                 let mut d2 = f64::INFINITY;
-                for c in 0..self.n_circles {
+                for c in 0..self.circle_off.len() {
                     let pr = self.circle_at_ref(k, c);
                     let pp = self.circle_at_lin(k, c);
                     d2 = d2
@@ -360,7 +361,7 @@ impl LowLevelMpc {
         for k in 0..=2 * self.n {
             let po = predict(&slot.track, k as f64 * self.h);
             for j in 0..=self.n {
-                for c in 0..self.n_circles {
+                for c in 0..self.circle_off.len() {
                     let pr = self.circle_at_ref(j, c);
                     if (po.0 - pr.0).powi(2) + (po.1 - pr.1).powi(2) < r2 {
                         any = true;
@@ -377,9 +378,9 @@ impl LowLevelMpc {
     /// After a solve: a track whose plane needed more than [`METHOD_SLACK_TOL`] of slack (the
     /// plane cannot be kept) gets its method selected again, at most every 0.5 s (4.3.6).
     pub(super) fn flag_reselection(&mut self, time_s: f64) {
-        for j in 0..self.n_moving {
+        for j in 0..self.moving_sel.len() {
             let si = self.moving_sel[j];
-            let s = self.sol[1 + self.n_qp_static + j];
+            let s = self.sol[1 + self.qp_static.len() + j];
             let slot = &mut self.slots[si];
             if s > METHOD_SLACK_TOL && time_s >= slot.reselect_after_s {
                 slot.pending = true;
@@ -391,35 +392,15 @@ impl LowLevelMpc {
     /// The tracks with an engaged method that get planes in the QP: the [`MAX_QP_MOVING`]
     /// nearest (by their closest predicted approach).
     pub(super) fn select_moving(&mut self) {
-        self.n_moving = 0;
-        let mut close = [f64::INFINITY; MAX_QP_MOVING];
+        self.moving_sel.clear();
+        let mut close = HVec::new();
         for si in 0..MAX_TRACKS {
             let s = &self.slots[si];
             if !s.used || s.method.is_none() {
                 continue;
             }
             let d = s.closeness;
-            let mut pos = self.n_moving;
-            while pos > 0 && close[pos - 1] > d {
-                pos -= 1;
-            }
-            if pos >= MAX_QP_MOVING {
-                continue;
-            }
-            let end = if self.n_moving < MAX_QP_MOVING {
-                self.n_moving += 1;
-                self.n_moving - 1
-            } else {
-                MAX_QP_MOVING - 1
-            };
-            let mut j = end;
-            while j > pos {
-                close[j] = close[j - 1];
-                self.moving_sel[j] = self.moving_sel[j - 1];
-                j -= 1;
-            }
-            close[pos] = d;
-            self.moving_sel[pos] = si;
+            insert_nearest(&mut self.moving_sel, &mut close, MAX_QP_MOVING, d, si);
         }
     }
 }

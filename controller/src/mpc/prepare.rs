@@ -6,8 +6,8 @@
 use super::model::{iu, ix, Input, MatA, MatB, State};
 use super::reference::Segment;
 use super::{
-    finite, LowLevelMpc, CUSP_OVERSHOOT_M, CUSP_STOPPED_MPS, MAX_CIRCLES, MAX_QP_STATIC,
-    STANDING_SPEED_MPS,
+    finite, insert_nearest, HVec, LowLevelMpc, CUSP_OVERSHOOT_M, CUSP_STOPPED_MPS, MAX_CIRCLES,
+    MAX_QP_STATIC, STANDING_SPEED_MPS,
 };
 use ipc_types::geometry::wrap_angle;
 use ipc_types::{EgoEstimate, MapSnapshot, PathMsg};
@@ -126,9 +126,9 @@ impl LowLevelMpc {
 
     /// The nearest static obstacles within `obstacle_range_m`.
     pub(super) fn select_static(&mut self, map: &MapSnapshot, x0: &State) {
-        self.n_static = 0;
+        self.static_sel.clear();
         let cap = self.p.max_static_obstacles.min(MAX_QP_STATIC);
-        let mut dist = [f64::INFINITY; MAX_QP_STATIC];
+        let mut dist = HVec::new();
         let inflate = self.circle_r + self.p.static_margin_m;
         for o in map.obstacles().iter() {
             if !(finite(o.x) && finite(o.y) && finite(o.radius)) || o.radius < 0.0 {
@@ -138,28 +138,8 @@ impl LowLevelMpc {
             if d > self.p.obstacle_range_m || cap == 0 {
                 continue;
             }
-            // Insertion into the sorted list of the `cap` nearest.
-            let mut pos = self.n_static;
-            while pos > 0 && dist[pos - 1] > d {
-                pos -= 1;
-            }
-            if pos >= cap {
-                continue;
-            }
-            let end = if self.n_static < cap {
-                self.n_static += 1;
-                self.n_static - 1
-            } else {
-                cap - 1
-            };
-            let mut j = end;
-            while j > pos {
-                dist[j] = dist[j - 1];
-                self.static_sel[j] = self.static_sel[j - 1];
-                j -= 1;
-            }
-            dist[pos] = d;
-            self.static_sel[pos] = (o.x, o.y, o.radius + inflate);
+            let item = (o.x, o.y, o.radius + inflate);
+            insert_nearest(&mut self.static_sel, &mut dist, cap, d, item);
         }
     }
 
@@ -170,15 +150,15 @@ impl LowLevelMpc {
     /// a variable in every factorisation and one active-set change (its bound `s ≥ 0`) in every
     /// solve. The QP's optimum is the same (such a slack is 0 at the optimum).
     pub(super) fn select_qp_static(&mut self) {
-        self.n_qp_static = 0;
-        for o in 0..self.n_static {
+        self.qp_static.clear();
+        for o in 0..self.static_sel.len() {
             let (ox, oy, r) = self.static_sel[o];
             let reach = r + self.p.activation_m;
             let reach2 = reach * reach;
             let near = (1..=self.n).any(|k| self.nearest_circle_at_lin(k, ox, oy).1 <= reach2);
             if near {
-                self.qp_static[self.n_qp_static] = self.static_sel[o];
-                self.n_qp_static += 1;
+                // A subset of `static_sel`, so it fits.
+                let _ = self.qp_static.push(self.static_sel[o]);
             }
         }
     }
@@ -187,7 +167,7 @@ impl LowLevelMpc {
     /// obstacle's inflated circle: the path does not leave the MPC room, so it tracks loosely.
     pub(super) fn reference_near_static(&self) -> bool {
         let nc = self.p.footprint_circles.min(MAX_CIRCLES);
-        for &(ox, oy, r) in &self.static_sel[..self.n_static] {
+        for &(ox, oy, r) in &self.static_sel {
             let reach2 = (r + self.p.avoid_buffer_m).powi(2);
             for k in 0..=self.n {
                 for i in 0..nc {

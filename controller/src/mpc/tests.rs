@@ -139,7 +139,7 @@ fn selected_obstacles_far_from_the_plan_add_no_variable_and_change_nothing() {
         a.step(&input(x, 0.0, 6.0, &path, &near, &tracks, tick), &mut oa);
         b.step(&input(x, 0.0, 6.0, &path, &crowded, &tracks, tick), &mut ob);
         assert_eq!(oa.status, MpcStatus::Solved, "tick {tick}");
-        assert_eq!(b.n_static, 7, "tick {tick}: all seven are selected");
+        assert_eq!(b.static_sel.len(), 7, "tick {tick}: all seven are selected");
         // State-limit slack, the near obstacle's slack, 8 blocks of 3 inputs.
         assert_eq!((oa.qp_vars, ob.qp_vars), (26, 26), "tick {tick}");
         assert_eq!(oa.qp_rows, ob.qp_rows, "tick {tick}");
