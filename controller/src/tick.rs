@@ -1,5 +1,7 @@
-//! The controller's tick: estimate → (re)plan requests → path following → actuation, in the
-//! STYLE.md shape (`new` allocates everything, `step` allocates nothing).
+//! The controller's tick: estimate → (re)plan requests → path following → actuation (the
+//! command's limits, then the safety supervisor), in the STYLE.md shape (`new` allocates
+//! everything, `step` allocates nothing); [`ControllerCore::step`] calls one private method
+//! per stage.
 //!
 //! Plan requests follow Algorithm 3 on the controller side: an `Initial` request at the first
 //! tick, `MapChanged` when the map version moved since the last request, `OffPath` when the
@@ -276,97 +278,132 @@ impl ControllerCore {
         self.gave_up
     }
 
-    /// One control tick on `frame`.
+    /// One control tick on `frame`: the path hand-over, the estimator, the plan request, path
+    /// following (MPC or baseline), the command's limits, the safety supervisor, then the
+    /// outputs.
     pub fn step(&mut self, frame: &SensorFrame, out: &mut TickOutput) -> TickStatus {
         let tick = frame.tick;
         let t_ns = frame.header.sim_time_ns;
         self.apply_pending(tick);
+        self.estimate(frame);
+        self.request_plan(tick, t_ns, out);
+        let cmd = self.follow(tick, t_ns);
+        let mut status = if self.path.valid {
+            TickStatus::Ok
+        } else {
+            TickStatus::WaitingForPath
+        };
+        let (mut a, caught) = self.limit_command(&cmd, tick, t_ns);
+        if caught {
+            status = TickStatus::NonFiniteCaught;
+        }
+        self.supervise(&mut a);
+        self.count_stuck(&a);
+        self.seq += 1;
+        out.actuation = a;
+        self.write_state(tick, t_ns, a.header.seq, &mut out.state);
+        status
+    }
+
+    /// The estimator's step (EKF, map, tracker), timed.
+    fn estimate(&mut self, frame: &SensorFrame) {
         let t0 = std::time::Instant::now();
         self.estimator.step(frame, &mut self.est);
         self.estimator_ns = t0.elapsed().as_nanos() as u64;
+    }
 
-        // Algorithm 3, controller side: when to ask for a plan.
+    /// Algorithm 3, controller side: asks for a plan (into `out.request`) when one is due.
+    fn request_plan(&mut self, tick: u64, t_ns: u64, out: &mut TickOutput) {
         out.request_ready = false;
-        if self.outstanding.is_none() {
-            let interval_ok = self
-                .last_request_tick
-                .is_none_or(|t| tick >= t + self.min_interval_ticks);
-            let reason = if self.last_request_tick.is_none() {
-                // Localised first: the plan starts at the estimate. And the radar has looked
-                // long enough for everything in view at the start to be confirmed on the map
-                // (a first plan over candidates not yet mapped drives into them).
-                let settled = self.est.ego.position_std_m
-                    <= self.params.controller.replan.initial_position_std_m;
-                let first = *self.first_tick.get_or_insert(tick);
-                // Looked long enough: no static-looking candidate near the truck is still
-                // waiting for its confirmation, or the confirmation age has passed. (A truck
-                // that starts at speed cannot stand and look: it plans at once.)
-                let e = self.est.ego.pose;
-                let mut pending = false;
-                self.estimator.map().for_each_static_candidate(
-                    self.params.controller.supervisor.candidate_min_hits,
-                    |x, y, r| {
-                        pending |= (x - e.x).hypot(y - e.y) - r < INITIAL_LOOK_M;
-                    },
-                );
-                let looked = !pending
-                    || tick >= first + self.initial_look_ticks
-                    || e.speed.abs() >= crate::mpc::STANDING_SPEED_MPS;
-                ((settled && looked) || tick >= first + self.initial_wait_ticks)
-                    .then_some(ReplanReason::Initial)
-            } else if !interval_ok || self.gave_up {
-                None
-            } else if self.no_path_answers > 0
-                && !self.path.valid
-                && tick
-                    >= self.last_request_tick.unwrap_or(0)
-                        + (self.params.controller.replan.no_path_retry_s
-                            * self.params.controller.rate_hz)
-                            .round() as u64
-            {
-                // No path: ask again from where the truck stands (the map may have grown).
-                Some(ReplanReason::Stuck)
-            } else if self.est.map.version != self.requested_map_version {
-                Some(ReplanReason::MapChanged)
-            } else if self.path.valid
-                && self
-                    .path
-                    .lateral_error(self.est.ego.pose.x, self.est.ego.pose.y)
-                    .abs()
-                    > self.params.controller.replan.off_path_m
-            {
-                Some(ReplanReason::OffPath)
-            } else if self.path.valid && self.stuck_ticks >= self.stuck_limit_ticks {
-                Some(ReplanReason::Stuck)
-            } else {
-                None
-            };
-            if let Some(reason) = reason {
-                let id = self.next_request_id;
-                self.next_request_id += 1;
-                let effective = if self.lockstep {
-                    tick + self.latency_ticks.max(1)
-                } else {
-                    0
-                };
-                out.request.header = Header::new(Source::Controller, id - 1, t_ns);
-                out.request.request_id = id;
-                out.request.tick = tick;
-                out.request.effective_tick = effective;
-                out.request.reason = reason;
-                out.request.ego = self.est.ego;
-                out.request.goal = self.goal;
-                out.request.map = self.est.map;
-                out.request_ready = true;
-                self.outstanding = Some((id, effective));
-                self.last_request_tick = Some(tick);
-                self.requested_map_version = self.est.map.version;
-                self.stuck_ticks = 0;
-            }
+        if self.outstanding.is_some() {
+            return;
         }
+        let Some(reason) = self.replan_reason(tick) else {
+            return;
+        };
+        let id = self.next_request_id;
+        self.next_request_id += 1;
+        let effective = if self.lockstep {
+            tick + self.latency_ticks.max(1)
+        } else {
+            0
+        };
+        out.request.header = Header::new(Source::Controller, id - 1, t_ns);
+        out.request.request_id = id;
+        out.request.tick = tick;
+        out.request.effective_tick = effective;
+        out.request.reason = reason;
+        out.request.ego = self.est.ego;
+        out.request.goal = self.goal;
+        out.request.map = self.est.map;
+        out.request_ready = true;
+        self.outstanding = Some((id, effective));
+        self.last_request_tick = Some(tick);
+        self.requested_map_version = self.est.map.version;
+        self.stuck_ticks = 0;
+    }
 
-        let mut status = TickStatus::Ok;
-        let cmd = match &mut self.mpc {
+    /// Why a plan is due at `tick` with no request outstanding, if one is.
+    fn replan_reason(&mut self, tick: u64) -> Option<ReplanReason> {
+        let interval_ok = self
+            .last_request_tick
+            .is_none_or(|t| tick >= t + self.min_interval_ticks);
+        if self.last_request_tick.is_none() {
+            // Localised first: the plan starts at the estimate. And the radar has looked
+            // long enough for everything in view at the start to be confirmed on the map
+            // (a first plan over candidates not yet mapped drives into them).
+            let settled =
+                self.est.ego.position_std_m <= self.params.controller.replan.initial_position_std_m;
+            let first = *self.first_tick.get_or_insert(tick);
+            // Looked long enough: no static-looking candidate near the truck is still
+            // waiting for its confirmation, or the confirmation age has passed. (A truck
+            // that starts at speed cannot stand and look: it plans at once.)
+            let e = self.est.ego.pose;
+            let mut pending = false;
+            self.estimator.map().for_each_static_candidate(
+                self.params.controller.supervisor.candidate_min_hits,
+                |x, y, r| {
+                    pending |= (x - e.x).hypot(y - e.y) - r < INITIAL_LOOK_M;
+                },
+            );
+            let looked = !pending
+                || tick >= first + self.initial_look_ticks
+                || e.speed.abs() >= crate::mpc::STANDING_SPEED_MPS;
+            ((settled && looked) || tick >= first + self.initial_wait_ticks)
+                .then_some(ReplanReason::Initial)
+        } else if !interval_ok || self.gave_up {
+            None
+        } else if self.no_path_answers > 0
+            && !self.path.valid
+            && tick
+                >= self.last_request_tick.unwrap_or(0)
+                    + (self.params.controller.replan.no_path_retry_s
+                        * self.params.controller.rate_hz)
+                        .round() as u64
+        {
+            // No path: ask again from where the truck stands (the map may have grown).
+            Some(ReplanReason::Stuck)
+        } else if self.est.map.version != self.requested_map_version {
+            Some(ReplanReason::MapChanged)
+        } else if self.path.valid
+            && self
+                .path
+                .lateral_error(self.est.ego.pose.x, self.est.ego.pose.y)
+                .abs()
+                > self.params.controller.replan.off_path_m
+        {
+            Some(ReplanReason::OffPath)
+        } else if self.path.valid && self.stuck_ticks >= self.stuck_limit_ticks {
+            Some(ReplanReason::Stuck)
+        } else {
+            None
+        }
+    }
+
+    /// Path following: the MPC's command (or the hold while there is no path), or the
+    /// baseline's.
+    fn follow(&mut self, tick: u64, t_ns: u64) -> FollowCommand {
+        match &mut self.mpc {
             None => self.follower.step(&self.est.ego, &mut self.path),
             Some((mpc, mout)) => {
                 if self.path.valid {
@@ -423,10 +460,13 @@ impl ControllerCore {
                     self.follower.step(&self.est.ego, &mut self.path)
                 }
             }
-        };
-        if !self.path.valid {
-            status = TickStatus::WaitingForPath;
         }
+    }
+
+    /// The command within the vehicle's limits: ranges, the steering rate, a non-finite
+    /// command caught (true) and replaced by a controlled stop, and the hold after giving up.
+    fn limit_command(&self, cmd: &FollowCommand, tick: u64, t_ns: u64) -> (Actuation, bool) {
+        let mut caught = false;
         let v = &self.params.vehicle;
         let dt = 1.0 / self.params.controller.rate_hz;
         let mut a = Actuation {
@@ -455,7 +495,7 @@ impl ControllerCore {
                 0.0
             };
             a.mode = ActuationMode::ControlledStop;
-            status = TickStatus::NonFiniteCaught;
+            caught = true;
         }
         if self.gave_up {
             // No path after every retry: hold still, and say so once standing.
@@ -472,8 +512,12 @@ impl ControllerCore {
                 ActuationMode::ControlledStop
             };
         }
+        (a, caught)
+    }
 
-        // The safety supervisor: the last word on the command.
+    /// The safety supervisor, timed: the last word on the command `a`; the MPC is told a
+    /// command it did not choose.
+    fn supervise(&mut self, a: &mut Actuation) {
         let t_sup = std::time::Instant::now();
         let mpc_step_s = self.params.controller.mpc.sample_time_s;
         let prediction: &[crate::mpc::PredictedPoint] = match &self.mpc {
@@ -498,7 +542,7 @@ impl ControllerCore {
         let overridden = self.supervisor.step(
             &sin,
             |f| map_builder.for_each_static_candidate(min_hits, f),
-            &mut a,
+            a,
         ) != SupervisorReason::None;
         if overridden {
             if let Some((mpc, _)) = &mut self.mpc {
@@ -507,11 +551,15 @@ impl ControllerCore {
                 // command, not its own (after a 6 s evasion at 2.5 m/s the MPC's integral had
                 // run far negative: it predicted the truck would reverse with vRef 0 and the
                 // truck stood through 73 re-plans, tuning field gen_9501_0452).
-                mpc.command_applied(&a);
+                mpc.command_applied(a);
             }
         }
         self.supervisor_ns = t_sup.elapsed().as_nanos() as u64;
+    }
 
+    /// The command's curvature (the next tick's steering-rate limit) and the count of ticks
+    /// standing still away from the goal (the `Stuck` re-plan).
+    fn count_stuck(&mut self, a: &Actuation) {
         self.last_curvature = a.curvature_demand_1pm;
         let p = self.est.ego.pose;
         let standing = p.speed.abs() < crate::mpc::STANDING_SPEED_MPS;
@@ -525,11 +573,11 @@ impl ControllerCore {
         } else {
             0
         };
-        self.seq += 1;
-        out.actuation = a;
+    }
 
-        let st = &mut out.state;
-        st.header = Header::new(Source::Controller, a.header.seq, t_ns);
+    /// What the controller believes, for the evaluation side.
+    fn write_state(&self, tick: u64, t_ns: u64, seq: u64, st: &mut ControllerState) {
+        st.header = Header::new(Source::Controller, seq, t_ns);
         st.tick = tick;
         self.est.write_state(st);
         st.path_request_id = if self.path.valid {
@@ -546,6 +594,5 @@ impl ControllerCore {
         st.mpc_methods = self.mpc_methods;
         st.map = self.est.map;
         st.supervisor = *self.supervisor.state();
-        status
     }
 }
