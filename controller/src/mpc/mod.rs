@@ -82,6 +82,13 @@
 //! warm-started with the previous tick's active set (the method selection's solve too; its own
 //! active set does not replace that hint).
 //!
+//! # Code
+//! This file holds the types, the set-up and the tick ([`LowLevelMpc::step`]) with its output;
+//! `prepare.rs` the tick's preparation (direction segment, reference, linearisation, static
+//! obstacle selection), `moving.rs` the moving obstacles and the re-planning logic (4.3.3,
+//! 4.3.6), `build.rs` the QP build, `tests.rs` the unit tests; the model, the obstacle planes,
+//! the reference and the solver are the public modules below.
+//!
 //! # Memory allocation
 //! [`LowLevelMpc::new`] allocates every buffer (sized from the horizon, the block count and the
 //! named capacities below); [`LowLevelMpc::step`] allocates nothing.
@@ -90,24 +97,24 @@
 // (`!(x > 0.0)` is true for NaN) are intended.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+mod build;
 pub mod model;
+mod moving;
 pub mod obstacles;
+mod prepare;
 pub mod qp;
 pub mod reference;
 
 use crate::mpc::model::{iu, ix, Input, MatA, MatB, State, TruckModel, NX};
-use crate::mpc::obstacles::{
-    predict, static_hyperplane, tangent_plane, without_push_along, yield_plane,
-};
 use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use crate::mpc::reference::{PathCache, RefPoint, Segment};
 use config::controller::MovingObstacleMethod;
 use config::mpc::{MpcParams, MAX_MPC_HORIZON};
-use ipc_types::geometry::wrap_angle;
+use heapless::Vec as HVec;
 use ipc_types::{
-    Actuation, ActuationMode, EgoEstimate, MapSnapshot, PathMsg, PathStatus, Track, TrackList,
-    MAX_TRACKS,
+    Actuation, ActuationMode, EgoEstimate, MapSnapshot, PathMsg, PathStatus, TrackList, MAX_TRACKS,
 };
+use moving::TrackSlot;
 
 /// Largest number of static obstacles in one QP.
 pub const MAX_QP_STATIC: usize = 16;
@@ -317,57 +324,6 @@ impl core::fmt::Display for MpcInitError {
 
 impl std::error::Error for MpcInitError {}
 
-#[derive(Debug, Clone, Copy)]
-struct TrackSlot {
-    used: bool,
-    seen: bool,
-    id: u32,
-    track: Track,
-    method: Option<Method>,
-    pending: bool,
-    cands: [Method; 4],
-    n_cands: usize,
-    eval_idx: usize,
-    scores: [f64; 4],
-    conflict: bool,
-    last_conflict_s: f64,
-    reselect_after_s: f64,
-    side: f64,
-    /// Methods 1 / 3: plane start points (conflict-zone entry / exit on the path).
-    p1_behind: (f64, f64),
-    p1_ahead: (f64, f64),
-    radius: f64,
-    pred: [(f64, f64, f64); MAX_MPC_HORIZON + 1],
-    /// Distance of the nearest predicted approach (for ordering).
-    closeness: f64,
-}
-
-impl Default for TrackSlot {
-    fn default() -> Self {
-        Self {
-            used: false,
-            seen: false,
-            id: 0,
-            track: Track::default(),
-            method: None,
-            pending: false,
-            cands: [Method::TimeVarying; 4],
-            n_cands: 0,
-            eval_idx: 0,
-            scores: [f64::INFINITY; 4],
-            conflict: false,
-            last_conflict_s: f64::NEG_INFINITY,
-            reselect_after_s: f64::NEG_INFINITY,
-            side: 1.0,
-            p1_behind: (0.0, 0.0),
-            p1_ahead: (0.0, 0.0),
-            radius: 0.0,
-            pred: [(0.0, 0.0, 0.0); MAX_MPC_HORIZON + 1],
-            closeness: f64::INFINITY,
-        }
-    }
-}
-
 /// The low-level MPC (4.3). See the module documentation.
 pub struct LowLevelMpc {
     model: TruckModel,
@@ -380,8 +336,8 @@ pub struct LowLevelMpc {
     block_len: [usize; MAX_MPC_HORIZON],
     block_start: [usize; MAX_MPC_HORIZON],
     block_of: [usize; MAX_MPC_HORIZON],
-    n_circles: usize,
-    circle_off: [f64; MAX_CIRCLES],
+    /// Offsets of the footprint's covering circles ahead of the rear axle [m], rear first.
+    circle_off: HVec<f64, MAX_CIRCLES>,
     circle_r: f64,
     front_m: f64,
     rear_m: f64,
@@ -412,16 +368,17 @@ pub struct LowLevelMpc {
     stopping: bool,
     path: PathCache,
     slots: [TrackSlot; MAX_TRACKS],
-    static_sel: [(f64, f64, f64); MAX_QP_STATIC],
-    n_static: usize,
+    /// The nearest static obstacles `(x, y, inflated radius)`, nearest first
+    /// ([`Self::select_static`]).
+    static_sel: HVec<(f64, f64, f64), MAX_QP_STATIC>,
     /// The selected static obstacles that get rows in the QP being built (and a slack each):
     /// those within `activation_m` of the plan at some step ([`Self::select_qp_static`]).
-    qp_static: [(f64, f64, f64); MAX_QP_STATIC],
-    n_qp_static: usize,
+    qp_static: HVec<(f64, f64, f64), MAX_QP_STATIC>,
     /// Obstacle slacks that some row of the QP being built refers to.
     slack_used: [bool; MAX_SLACKS],
-    moving_sel: [usize; MAX_QP_MOVING],
-    n_moving: usize,
+    /// Slots of the tracks with planes in the QP being built, nearest first
+    /// ([`Self::select_moving`]).
+    moving_sel: HVec<usize, MAX_QP_MOVING>,
     row_overflow: u32,
     near_s: f64,
     /// Index of the direction segment being followed (see [`reference`]).
@@ -450,6 +407,32 @@ fn row_key(kind: RowKind, major: usize, minor: usize) -> u32 {
 
 fn finite(x: f64) -> bool {
     x.is_finite()
+}
+
+/// Inserts `item`, at distance `d`, into `list` kept sorted by `dist` (its items' distances,
+/// nearest first, ties in arrival order) and at most `cap ≤ N` long: into a full list only when
+/// nearer than its farthest, which then drops out.
+fn insert_nearest<T, const N: usize>(
+    list: &mut HVec<T, N>,
+    dist: &mut HVec<f64, N>,
+    cap: usize,
+    d: f64,
+    item: T,
+) {
+    let mut pos = list.len();
+    while pos > 0 && dist[pos - 1] > d {
+        pos -= 1;
+    }
+    if pos >= cap {
+        return;
+    }
+    if list.len() >= cap {
+        list.pop();
+        dist.pop();
+    }
+    // Shorter than `cap ≤ N` now: neither insert can fail.
+    let _ = list.insert(pos, item);
+    let _ = dist.insert(pos, d);
 }
 
 impl LowLevelMpc {
@@ -505,9 +488,10 @@ impl LowLevelMpc {
         let fp = v.footprint();
         let len = fp.front_m + fp.rear_m;
         let seg = len / p.footprint_circles as f64;
-        let mut circle_off = [0.0; MAX_CIRCLES];
-        for (i, o) in circle_off.iter_mut().enumerate().take(p.footprint_circles) {
-            *o = -fp.rear_m + seg * (i as f64 + 0.5);
+        let mut circle_off = HVec::new();
+        for i in 0..p.footprint_circles {
+            // At most MAX_CIRCLES (checked above).
+            let _ = circle_off.push(-fp.rear_m + seg * (i as f64 + 0.5));
         }
         let circle_r = (0.5 * seg).hypot(fp.half_width_m);
 
@@ -525,7 +509,6 @@ impl LowLevelMpc {
             block_len,
             block_start,
             block_of,
-            n_circles: p.footprint_circles,
             circle_off,
             circle_r,
             front_m: fp.front_m,
@@ -555,13 +538,10 @@ impl LowLevelMpc {
             stopping: false,
             path: PathCache::default(),
             slots: [TrackSlot::default(); MAX_TRACKS],
-            static_sel: [(0.0, 0.0, 0.0); MAX_QP_STATIC],
-            n_static: 0,
-            qp_static: [(0.0, 0.0, 0.0); MAX_QP_STATIC],
-            n_qp_static: 0,
+            static_sel: HVec::new(),
+            qp_static: HVec::new(),
             slack_used: [false; MAX_SLACKS],
-            moving_sel: [0; MAX_QP_MOVING],
-            n_moving: 0,
+            moving_sel: HVec::new(),
             row_overflow: 0,
             near_s: 0.0,
             seg_index: 0,
@@ -606,7 +586,7 @@ impl LowLevelMpc {
 
     /// Radius of each footprint circle [m] and their offsets ahead of the rear axle [m].
     pub fn footprint_circles(&self) -> (f64, &[f64]) {
-        (self.circle_r, &self.circle_off[..self.n_circles])
+        (self.circle_r, &self.circle_off)
     }
 
     /// The direction segment of the path being followed (forward or reverse, up to a cusp or
@@ -785,17 +765,8 @@ impl LowLevelMpc {
         let max_slack = if ok { self.max_obstacle_slack() } else { 0.0 };
         out.max_obstacle_slack_m = max_slack;
 
-        // Re-select a method whose plane cannot be kept.
         if ok {
-            for j in 0..self.n_moving {
-                let si = self.moving_sel[j];
-                let s = self.sol[1 + self.n_qp_static + j];
-                let slot = &mut self.slots[si];
-                if s > METHOD_SLACK_TOL && input.time_s >= slot.reselect_after_s {
-                    slot.pending = true;
-                    slot.reselect_after_s = input.time_s + 0.5;
-                }
-            }
+            self.flag_reselection(input.time_s);
         }
         self.fill_methods(out);
 
@@ -826,47 +797,6 @@ impl LowLevelMpc {
         self.controlled_stop(out, StopReason::SolverFailure, None, e)
     }
 
-    /// The direction segment to follow: the first one of a new path; the next one once the
-    /// truck stands within `cusp_tolerance_m` of the cusp that ends the current one.
-    fn follow_segment(&mut self, path: &PathMsg, changed: bool, e: &EgoEstimate) {
-        if changed {
-            self.seg_index = 0;
-        }
-        self.seg = self.path.segment(self.seg_index);
-        let end = |seg: Segment| {
-            let c = &path.points()[seg.hi];
-            (c.x, c.y)
-        };
-        self.cusp = end(self.seg);
-        if !self.seg.last
-            && e.pose.speed.abs() < CUSP_STOPPED_MPS
-            && self.cusp_reached(path, e.pose.x, e.pose.y)
-        {
-            self.seg_index += 1;
-            self.seg = self.path.segment(self.seg_index);
-            self.cusp = end(self.seg);
-            // The previous plan drove the other way: linearise about the new reference.
-            self.prev_valid = false;
-        }
-        // The last vRef on the segment's side of zero (a take-over seeded with a speed
-        // estimate's noise, or a cusp just passed).
-        self.u_last[iu::VREF] = self.along_segment(self.u_last[iu::VREF]);
-    }
-
-    /// True when (x, y) is within `cusp_tolerance_m` of the current segment's cusp, or past it
-    /// in the segment's direction of travel by at most [`CUSP_OVERSHOOT_M`].
-    fn cusp_reached(&self, path: &PathMsg, x: f64, y: f64) -> bool {
-        let (dx, dy) = (x - self.cusp.0, y - self.cusp.1);
-        let d = dx.hypot(dy);
-        if d <= self.p.cusp_tolerance_m {
-            return true;
-        }
-        let c = &path.points()[self.seg.hi];
-        let (sn, cs) = c.heading.sin_cos();
-        let along = f64::from(self.seg.dir) * (dx * cs + dy * sn);
-        d <= CUSP_OVERSHOOT_M && along > 0.0
-    }
-
     /// `v` inside the sign of the segment's direction (≥ 0 forward, ≤ 0 in reverse).
     #[inline]
     fn along_segment(&self, v: f64) -> f64 {
@@ -894,7 +824,7 @@ impl LowLevelMpc {
     }
 
     fn ns(&self) -> usize {
-        1 + self.n_qp_static + self.n_moving
+        1 + self.qp_static.len() + self.moving_sel.len()
     }
 
     fn max_obstacle_slack(&self) -> f64 {
@@ -1024,160 +954,13 @@ impl LowLevelMpc {
         )
     }
 
-    /// Fills `refs[0..=N]` (4.3.5); returns the signed lateral error.
-    /// Only the current direction segment is used: the reference ends at its cusp, standing.
-    fn build_reference(&mut self, path: &PathMsg, x0: &State) -> f64 {
-        let seg = self.seg;
-        let near = self.path.nearest(path, seg, x0[ix::X], x0[ix::Y]);
-        self.near_s = near.s;
-        let la = self.p.lookahead_min_m + self.p.lookahead_gain_s * x0[ix::V].abs();
-        let t0 = self.path.time_at_s(path, seg, near.s + la);
-        let mut prev_psi = x0[ix::PSI];
-        for k in 0..=self.n {
-            let mut r = self.path.sample_at_time(path, seg, t0 + k as f64 * self.h);
-            r.heading = prev_psi + wrap_angle(r.heading - prev_psi);
-            prev_psi = r.heading;
-            self.refs[k] = r;
-            self.refs_sc[k] = r.heading.sin_cos();
-        }
-        near.lateral
-    }
-
-    /// Input guess (shifted previous solution or the reference), roll-out and (A, B, d) per step.
-    fn linearise(&mut self, x0: &State, time_s: f64) {
-        // Standing while the path wants motion: linearising about the previous (standing) plan
-        // keeps the model at the standstill kink of the resistances (4.7), where it predicts
-        // that only a large vRef moves the truck, and the plan stays standing tick after tick.
-        // The reference inputs are the guess then.
-        // Short of a cusp by more than its tolerance the path wants motion too, however slow
-        // its profile is there (else the truck could wait just before the cusp).
-        let short_of_cusp = !self.seg.last
-            && (self.cusp.0 - x0[ix::X]).hypot(self.cusp.1 - x0[ix::Y]) > self.p.cusp_tolerance_m;
-        let want_motion = short_of_cusp
-            || (1..=self.n).any(|k| self.refs[k].speed.abs() > 2.0 * STANDING_SPEED_MPS);
-        let standing = x0[ix::V].abs() < STANDING_SPEED_MPS;
-        let shift = if self.prev_valid && !(standing && want_motion) {
-            (time_s - self.prev_time) / self.h
-        } else {
-            f64::INFINITY
-        };
-        for k in 0..self.n {
-            let idx = (shift + k as f64 + 1e-9).floor();
-            self.ubar[k] = if idx.is_finite() && idx >= 0.0 && (idx as usize) < self.n {
-                self.prev_u[idx as usize]
-            } else if self.prev_valid && shift.is_finite() && shift >= 0.0 {
-                self.prev_u[self.n - 1]
-            } else {
-                let r = &self.refs[k + 1];
-                Input::from([self.along_segment(r.speed), r.curvature, 0.0])
-            };
-        }
-        self.xbar[0] = *x0;
-        for k in 0..self.n {
-            let xk = self.xbar[k];
-            let u = self.ubar[k];
-            let mut guess = xk + self.model.f(&xk, &u) * self.h;
-            if !guess.iter().all(|v| v.is_finite()) {
-                guess = xk;
-            }
-            let (a, b, d) = match self.model.backward_euler(&guess, &u, self.h) {
-                Some(t) => t,
-                None => (MatA::identity(), MatB::zeros(), State::zeros()),
-            };
-            self.a_mats[k] = a;
-            self.b_mats[k] = b;
-            self.d_vecs[k] = d;
-            self.xbar[k + 1] = a * xk + b * u + d;
-        }
-        for k in 0..=self.n {
-            self.xbar_sc[k] = self.xbar[k][ix::PSI].sin_cos();
-        }
-    }
-
-    /// The nearest static obstacles within `obstacle_range_m`.
-    fn select_static(&mut self, map: &MapSnapshot, x0: &State) {
-        self.n_static = 0;
-        let cap = self.p.max_static_obstacles.min(MAX_QP_STATIC);
-        let mut dist = [f64::INFINITY; MAX_QP_STATIC];
-        let inflate = self.circle_r + self.p.static_margin_m;
-        for o in map.obstacles().iter() {
-            if !(finite(o.x) && finite(o.y) && finite(o.radius)) || o.radius < 0.0 {
-                continue;
-            }
-            let d = (o.x - x0[ix::X]).hypot(o.y - x0[ix::Y]) - o.radius;
-            if d > self.p.obstacle_range_m || cap == 0 {
-                continue;
-            }
-            // Insertion into the sorted list of the `cap` nearest.
-            let mut pos = self.n_static;
-            while pos > 0 && dist[pos - 1] > d {
-                pos -= 1;
-            }
-            if pos >= cap {
-                continue;
-            }
-            let end = if self.n_static < cap {
-                self.n_static += 1;
-                self.n_static - 1
-            } else {
-                cap - 1
-            };
-            let mut j = end;
-            while j > pos {
-                dist[j] = dist[j - 1];
-                self.static_sel[j] = self.static_sel[j - 1];
-                j -= 1;
-            }
-            dist[pos] = d;
-            self.static_sel[pos] = (o.x, o.y, o.radius + inflate);
-        }
-    }
-
-    /// The selected static obstacles that [`Self::push_obstacle_hyperplane`] gives a row at
-    /// some step (a covering circle at the linearisation point within `activation_m` of the
-    /// obstacle's inflated circle). The others get neither rows nor a slack variable: on
-    /// busy_road 10 obstacles are selected and 1–3 are near the plan, and each unused slack cost
-    /// a variable in every factorisation and one active-set change (its bound `s ≥ 0`) in every
-    /// solve. The QP's optimum is the same (such a slack is 0 at the optimum).
-    fn select_qp_static(&mut self) {
-        self.n_qp_static = 0;
-        for o in 0..self.n_static {
-            let (ox, oy, r) = self.static_sel[o];
-            let reach = r + self.p.activation_m;
-            let reach2 = reach * reach;
-            let near = (1..=self.n).any(|k| self.nearest_circle_at_lin(k, ox, oy).1 <= reach2);
-            if near {
-                self.qp_static[self.n_qp_static] = self.static_sel[o];
-                self.n_qp_static += 1;
-            }
-        }
-    }
-
-    /// True when the reference itself comes within `avoid_buffer_m` of a selected static
-    /// obstacle's inflated circle: the path does not leave the MPC room, so it tracks loosely.
-    fn reference_near_static(&self) -> bool {
-        let nc = self.p.footprint_circles.min(MAX_CIRCLES);
-        for &(ox, oy, r) in &self.static_sel[..self.n_static] {
-            let reach2 = (r + self.p.avoid_buffer_m).powi(2);
-            for k in 0..=self.n {
-                for i in 0..nc {
-                    let (cx, cy) = self.circle_at_ref(k, i);
-                    if (cx - ox).powi(2) + (cy - oy).powi(2) < reach2 {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
-    }
-
     /// The covering circle nearest to `(ox, oy)` at the linearisation point of step `k`, and
     /// its squared distance: the reach test of [`Self::push_obstacle_hyperplane`] and
     /// [`Self::select_qp_static`].
     fn nearest_circle_at_lin(&self, k: usize, ox: f64, oy: f64) -> (usize, f64) {
         let mut best = 0;
         let mut best_d2 = f64::INFINITY;
-        for c in 0..self.n_circles {
+        for c in 0..self.circle_off.len() {
             let p = self.circle_at_lin(k, c);
             let d2 = (p.0 - ox).powi(2) + (p.1 - oy).powi(2);
             if d2 < best_d2 {
@@ -1205,1054 +988,7 @@ impl LowLevelMpc {
         let o = self.circle_off[i];
         (r.x + o * c, r.y + o * s)
     }
-
-    /// Slots, predictions, conflicts and the engage / release logic of 4.3.6.
-    fn update_tracks(&mut self, input: &MpcInput<'_>, x0: &State) {
-        for s in self.slots.iter_mut() {
-            s.seen = false;
-        }
-        for t in input.tracks.tracks() {
-            let ok = finite(t.x)
-                && finite(t.y)
-                && finite(t.heading)
-                && finite(t.speed)
-                && finite(t.radius)
-                && t.radius >= 0.0;
-            if !ok {
-                continue;
-            }
-            let mut idx = self.slots.iter().position(|s| s.used && s.id == t.id);
-            if idx.is_none() {
-                idx = self.slots.iter().position(|s| !s.used);
-                if let Some(i) = idx {
-                    self.slots[i] = TrackSlot {
-                        used: true,
-                        id: t.id,
-                        ..TrackSlot::default()
-                    };
-                }
-            }
-            if let Some(i) = idx {
-                self.slots[i].seen = true;
-                self.slots[i].track = *t;
-            }
-        }
-        let now = input.time_s;
-        let n = self.n;
-        let buffer = self.p.conflict_buffer_m;
-        for si in 0..MAX_TRACKS {
-            if !self.slots[si].used {
-                continue;
-            }
-            if !self.slots[si].seen {
-                self.slots[si] = TrackSlot::default();
-                continue;
-            }
-            let t = self.slots[si].track;
-            let r = t.radius + self.circle_r + self.p.moving_margin_m + self.p.moving_buffer_m;
-            let mut conflict = false;
-            let mut closeness = f64::INFINITY;
-            for k in 0..=n {
-                let po = predict(&t, k as f64 * self.h);
-                self.slots[si].pred[k] = po;
-                let mut d2 = f64::INFINITY;
-                for c in 0..self.n_circles {
-                    let pr = self.circle_at_ref(k, c);
-                    let pp = self.circle_at_lin(k, c);
-                    d2 = d2
-                        .min((po.0 - pr.0).powi(2) + (po.1 - pr.1).powi(2))
-                        .min((po.0 - pp.0).powi(2) + (po.1 - pp.1).powi(2));
-                }
-                let d = d2.sqrt() - r;
-                closeness = closeness.min(d);
-                if d < buffer {
-                    conflict = true;
-                }
-            }
-            let slot = &mut self.slots[si];
-            slot.radius = r;
-            slot.conflict = conflict;
-            slot.closeness = closeness;
-            if conflict {
-                slot.last_conflict_s = now;
-            }
-            if slot.method.is_some() && now - slot.last_conflict_s > self.p.release_hold_s {
-                slot.method = None;
-                slot.pending = false;
-                slot.n_cands = 0;
-                slot.eval_idx = 0;
-            }
-            if slot.method.is_none() && conflict {
-                slot.pending = true;
-                // Method 2's side: where the truck is relative to the obstacle's motion.
-                let (s, c) = t.heading.sin_cos();
-                let cross = c * (x0[ix::Y] - t.y) - s * (x0[ix::X] - t.x);
-                slot.side = if cross > 0.0 {
-                    1.0
-                } else if cross < 0.0 {
-                    -1.0
-                } else {
-                    // Head-on: keep to the right of the truck, i.e. left of the oncoming motion.
-                    1.0
-                };
-            }
-            if slot.method.is_some() || slot.pending {
-                self.compute_p1(si, x0, input.path);
-            }
-        }
-    }
-
-    /// Methods 1 and 3: P1 at the entry / exit of the conflict zone along the path (the path
-    /// points of the current direction segment that the obstacle's predicted positions come
-    /// within its forbidden radius of); never closer than `p1_ahead_m` ahead of the leading
-    /// bumper (the front one, the rear one in reverse).
-    fn compute_p1(&mut self, si: usize, x0: &State, path: &PathMsg) {
-        let (s, c) = x0[ix::PSI].sin_cos();
-        let ahead = if self.seg.dir < 0 {
-            -(self.rear_m + self.p.p1_ahead_m)
-        } else {
-            self.front_m + self.p.p1_ahead_m
-        };
-        let near = (x0[ix::X] + ahead * c, x0[ix::Y] + ahead * s);
-        let slot = &self.slots[si];
-        let r = slot.radius + self.p.conflict_buffer_m;
-        let reach = self.near_s + 2.0 * self.p.obstacle_range_m;
-        let pts = path.points();
-        let count = self.path.count().min(pts.len()).min(self.seg.hi + 1);
-        // Bounding box of the predicted positions, inflated: path points outside cannot be in
-        // the conflict zone.
-        let (mut bx0, mut bx1, mut by0, mut by1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for k in 0..=self.n {
-            let po = slot.pred[k];
-            bx0 = bx0.min(po.0 - r);
-            bx1 = bx1.max(po.0 + r);
-            by0 = by0.min(po.1 - r);
-            by1 = by1.max(po.1 + r);
-        }
-        let r2 = r * r;
-        let mut before: Option<(f64, f64, f64)> = None;
-        let mut entry: Option<(f64, f64, f64)> = None;
-        let mut exit: Option<(f64, f64)> = None;
-        for (i, pt) in pts.iter().enumerate().take(count) {
-            let s_i = self.path.s_at(i);
-            if s_i < self.near_s {
-                continue;
-            }
-            if s_i > reach {
-                break;
-            }
-            let mut inside = false;
-            if pt.x >= bx0 && pt.x <= bx1 && pt.y >= by0 && pt.y <= by1 {
-                for k in 0..=self.n {
-                    let po = slot.pred[k];
-                    if (po.0 - pt.x).powi(2) + (po.1 - pt.y).powi(2) < r2 {
-                        inside = true;
-                        break;
-                    }
-                }
-            }
-            match (inside, entry.is_some()) {
-                (false, false) => before = Some((pt.x, pt.y, s_i)),
-                (true, false) => entry = Some((pt.x, pt.y, s_i)),
-                (false, true) => {
-                    exit = Some((pt.x, pt.y));
-                    break;
-                }
-                (true, true) => {}
-            }
-        }
-        // P1 must not lie inside the zone: a plane through a point the truck has to pass
-        // through cannot be kept. When the truck is already at the zone, the planes that then
-        // cut the truck fall back to (4.9)–(4.14) step by step (see `build_qp`).
-        let behind = match (entry, before) {
-            (Some(_), Some((x, y, _))) => (x, y),
-            (Some((x, y, _)), None) => (x, y),
-            _ => near,
-        };
-        let ahead_p = match exit {
-            Some(p) if entry.is_some() => p,
-            _ => near,
-        };
-        let slot = &mut self.slots[si];
-        slot.p1_behind = behind;
-        slot.p1_ahead = ahead_p;
-    }
-
-    /// The re-planning logic's method choice (4.3.6). A fixed method is applied at once. With
-    /// `auto` (or Method 3 when its time gap fails) the candidates are evaluated one per tick
-    /// (one extra QP per tick bounds the tick's worst case); meanwhile the track is handled by
-    /// Method 4, which needs no choice. The feasible candidate with the lowest objective wins.
-    fn select_method(&mut self, si: usize, x0: &State, out: &mut MpcOutput) {
-        if self.slots[si].n_cands == 0 {
-            let t = self.slots[si].track;
-            let standing = t.speed.abs() < STANDING_SPEED_MPS;
-            let ahead_ok = !standing && self.pass_ahead_ok(si);
-            let mut cands = [None; 4];
-            match (self.method_cfg, standing) {
-                (_, true) => cands[0] = Some(Method::TimeVarying),
-                (MovingObstacleMethod::PassBehind, _) => cands[0] = Some(Method::PassBehind),
-                (MovingObstacleMethod::Yield, _) => cands[0] = Some(Method::Yield),
-                (MovingObstacleMethod::TimeVarying, _) => cands[0] = Some(Method::TimeVarying),
-                (MovingObstacleMethod::PassAhead, _) => {
-                    if ahead_ok {
-                        cands[0] = Some(Method::PassAhead);
-                    } else {
-                        cands[0] = Some(Method::PassBehind);
-                        cands[1] = Some(Method::Yield);
-                    }
-                }
-                (MovingObstacleMethod::Auto, _) => {
-                    cands[0] = Some(Method::PassBehind);
-                    cands[1] = Some(Method::Yield);
-                    cands[2] = Some(Method::TimeVarying);
-                    if ahead_ok {
-                        cands[3] = Some(Method::PassAhead);
-                    }
-                }
-            }
-            let count = cands.iter().filter(|c| c.is_some()).count();
-            let slot = &mut self.slots[si];
-            if count <= 1 {
-                slot.method = cands[0];
-                slot.pending = false;
-                return;
-            }
-            let mut n = 0;
-            for c in cands.iter().flatten() {
-                slot.cands[n] = *c;
-                n += 1;
-            }
-            slot.n_cands = n;
-            slot.eval_idx = 0;
-            if slot.method.is_none() {
-                slot.method = Some(Method::TimeVarying);
-            }
-        }
-        // Evaluate one candidate this tick.
-        let idx = self.slots[si].eval_idx;
-        let cand = self.slots[si].cands[idx];
-        let keep = self.slots[si].method;
-        self.slots[si].method = Some(cand);
-        // At most half the tick's iteration budget (the final solve keeps the rest); warm
-        // started from the last tick's active set, which the final solve gets back afterwards.
-        let cap = (self.p.max_iterations as u32 / 2).max(1);
-        self.solver.save_hint();
-        self.build_qp(x0);
-        let res = self.solver.solve(&self.qp, cap, true);
-        self.solver.restore_hint();
-        out.iterations += res.iterations;
-        out.solves += 1;
-        let mut score = if res.status == QpStatus::Optimal {
-            res.objective
-        } else {
-            f64::INFINITY
-        };
-        if res.status == QpStatus::Optimal {
-            let ns = self.ns();
-            let x = self.solver.solution();
-            let worst = (1..ns).map(|i| x[i]).fold(0.0, f64::max);
-            if worst > METHOD_SLACK_TOL {
-                score = 1e12 + worst;
-            }
-        }
-        let slot = &mut self.slots[si];
-        slot.method = keep;
-        slot.scores[idx] = score;
-        slot.eval_idx += 1;
-        if slot.eval_idx >= slot.n_cands {
-            let mut best = 0;
-            for i in 1..slot.n_cands {
-                if slot.scores[i] < slot.scores[best] {
-                    best = i;
-                }
-            }
-            slot.method = Some(slot.cands[best]);
-            slot.pending = false;
-            slot.n_cands = 0;
-            slot.eval_idx = 0;
-        }
-    }
-
-    /// Method 3's time-gap test: wherever the obstacle's predicted positions (extrapolated to
-    /// twice the horizon) overlap the reference of the horizon, the truck must have been there
-    /// `pass_ahead_gap_s` earlier. No overlap at all: unknown, not allowed.
-    fn pass_ahead_ok(&self, si: usize) -> bool {
-        let slot = &self.slots[si];
-        let gap = self.p.pass_ahead_gap_s;
-        let r2 = slot.radius * slot.radius;
-        let mut any = false;
-        for k in 0..=2 * self.n {
-            let po = predict(&slot.track, k as f64 * self.h);
-            for j in 0..=self.n {
-                for c in 0..self.n_circles {
-                    let pr = self.circle_at_ref(j, c);
-                    if (po.0 - pr.0).powi(2) + (po.1 - pr.1).powi(2) < r2 {
-                        any = true;
-                        if j as f64 * self.h + gap > k as f64 * self.h {
-                            return false;
-                        }
-                    }
-                }
-            }
-        }
-        any
-    }
-
-    fn select_moving(&mut self) {
-        self.n_moving = 0;
-        let mut close = [f64::INFINITY; MAX_QP_MOVING];
-        for si in 0..MAX_TRACKS {
-            let s = &self.slots[si];
-            if !s.used || s.method.is_none() {
-                continue;
-            }
-            let d = s.closeness;
-            let mut pos = self.n_moving;
-            while pos > 0 && close[pos - 1] > d {
-                pos -= 1;
-            }
-            if pos >= MAX_QP_MOVING {
-                continue;
-            }
-            let end = if self.n_moving < MAX_QP_MOVING {
-                self.n_moving += 1;
-                self.n_moving - 1
-            } else {
-                MAX_QP_MOVING - 1
-            };
-            let mut j = end;
-            while j > pos {
-                close[j] = close[j - 1];
-                self.moving_sel[j] = self.moving_sel[j - 1];
-                j -= 1;
-            }
-            close[pos] = d;
-            self.moving_sel[pos] = si;
-        }
-    }
-
-    fn build_qp(&mut self, x0: &State) {
-        self.select_moving();
-        self.select_qp_static();
-        let n = self.n;
-        let nb = self.nb;
-        let ns = self.ns();
-        let nz = ns + 3 * nb;
-        let cn = self.qp.cap_n();
-        self.qp.reset(nz);
-        self.row_overflow = 0;
-        self.slack_used = [false; MAX_SLACKS];
-
-        // Condensing: x_k = G_k z + c_k.
-        for i in 0..NX {
-            self.gmat[i * cn..i * cn + nz].fill(0.0);
-        }
-        self.cvec[0] = *x0;
-        for k in 0..n {
-            let a = self.a_mats[k];
-            let b = self.b_mats[k];
-            let blk = self.block_of[k];
-            let hi_prev = if k == 0 {
-                ns
-            } else {
-                ns + 3 * (self.block_of[k - 1] + 1)
-            };
-            let hi = ns + 3 * (blk + 1);
-            let (cur, next) = self.gmat.split_at_mut((k + 1) * NX * cn);
-            let cur = &cur[k * NX * cn..];
-            for i in 0..NX {
-                next[i * cn..i * cn + nz].fill(0.0);
-            }
-            // next[i] = Σ_p A[i][p] cur[p] over the columns in use (row-wise, same sums). A of
-            // (4.6)-(4.8) is about half zeros; skipping them leaves every sum bit-identical
-            // (the row starts at +0, so adding a ±0 product never changes it).
-            for i in 0..NX {
-                let row = &mut next[i * cn + ns..i * cn + hi_prev];
-                for p in 0..NX {
-                    let aip = a[(i, p)];
-                    if aip == 0.0 {
-                        continue;
-                    }
-                    let src = &cur[p * cn + ns..p * cn + hi_prev];
-                    for (v, &c) in row.iter_mut().zip(src) {
-                        *v += aip * c;
-                    }
-                }
-            }
-            let base = ns + 3 * blk;
-            for j in 0..3 {
-                for i in 0..NX {
-                    next[i * cn + base + j] += b[(i, j)];
-                }
-            }
-            let _ = hi;
-            self.cvec[k + 1] = a * self.cvec[k] + self.d_vecs[k];
-        }
-
-        // Objective (4.3.4): tracking per step; looser while a moving obstacle is in the QP.
-        let avoiding = self.n_moving > 0 || self.reference_near_static();
-        let (w_lat, w_psi, w_cd, w_dcd) = if avoiding {
-            (
-                self.p.avoid_w_lateral,
-                self.p.avoid_w_heading,
-                self.p.avoid_w_curvature,
-                self.p.avoid_w_dcurvature,
-            )
-        } else {
-            (
-                self.p.w_lateral,
-                self.p.w_heading,
-                self.p.w_curvature,
-                self.p.w_dcurvature,
-            )
-        };
-        for k in 1..=n {
-            let wf = if k == n { self.p.terminal_factor } else { 1.0 };
-            let r = self.refs[k];
-            let hi = ns + 3 * (self.block_of[k - 1] + 1);
-            let (sr, cr) = self.refs_sc[k];
-            let terms: [([f64; 4], f64, f64); 4] = [
-                // ([aX, aY, aV, aPSI], target, weight)
-                ([-sr, cr, 0.0, 0.0], -sr * r.x + cr * r.y, w_lat),
-                (
-                    [cr, sr, 0.0, 0.0],
-                    cr * r.x + sr * r.y,
-                    self.p.w_longitudinal,
-                ),
-                ([0.0, 0.0, 0.0, 1.0], r.heading, w_psi),
-                ([0.0, 0.0, 1.0, 0.0], r.speed, self.p.w_speed),
-            ];
-            for (a, target, w) in terms {
-                let w = w * wf;
-                if w <= 0.0 {
-                    continue;
-                }
-                let e0 = a[0] * self.cvec[k][ix::X]
-                    + a[1] * self.cvec[k][ix::Y]
-                    + a[2] * self.cvec[k][ix::V]
-                    + a[3] * self.cvec[k][ix::PSI]
-                    - target;
-                self.state_row_into_qbuf(
-                    k,
-                    &[(ix::X, a[0]), (ix::Y, a[1]), (ix::V, a[2]), (ix::PSI, a[3])],
-                    ns,
-                    hi,
-                );
-                let qbuf = &self.qbuf;
-                for i in ns..hi {
-                    let qi = qbuf[i];
-                    if qi == 0.0 {
-                        continue;
-                    }
-                    let w2 = 2.0 * w * qi;
-                    self.qp.g[i] += w2 * e0;
-                    let row = &mut self.qp.h[i * cn + i..i * cn + hi];
-                    for (hj, &qj) in row.iter_mut().zip(&qbuf[i..hi]) {
-                        *hj += w2 * qj;
-                    }
-                }
-            }
-        }
-        // Mirror the upper triangle of the tracking part.
-        for i in ns..nz {
-            for j in ns..i {
-                self.qp.h[i * cn + j] = self.qp.h[j * cn + i];
-            }
-        }
-        // Input effort and rate.
-        let u_last = self.u_last;
-        for j in 0..nb {
-            let len = self.block_len[j] as f64;
-            let mid = (self.block_start[j] + self.block_len[j] / 2 + 1).min(n);
-            let r = self.refs[mid];
-            let base = ns + 3 * j;
-            let efforts = [
-                (
-                    iu::VREF,
-                    self.p.w_vref,
-                    self.along_segment(r.speed),
-                    self.p.w_dvref,
-                ),
-                (iu::CD, w_cd, r.curvature, w_dcd),
-                (iu::BD, self.p.w_brake, 0.0, self.p.w_dbrake),
-            ];
-            for (iu_, w, target, wd) in efforts {
-                let c = base + iu_;
-                self.qp.h_add(c, c, 2.0 * w * len);
-                self.qp.g[c] -= 2.0 * w * len * target;
-                if j == 0 {
-                    self.qp.h_add(c, c, 2.0 * wd);
-                    self.qp.g[c] -= 2.0 * wd * u_last[iu_];
-                } else {
-                    let cp = c - 3;
-                    self.qp.h_add(c, c, 2.0 * wd);
-                    self.qp.h_add(cp, cp, 2.0 * wd);
-                    self.qp.h_add(c, cp, -2.0 * wd);
-                    self.qp.h_add(cp, c, -2.0 * wd);
-                }
-            }
-        }
-        // Slack costs.
-        self.qp.h_add(0, 0, 2.0 * self.p.state_slack_quadratic);
-        self.qp.g[0] += self.p.state_slack_linear;
-        for i in 1..ns {
-            self.qp.h_add(i, i, 2.0 * self.p.slack_quadratic);
-            self.qp.g[i] += self.p.slack_linear;
-        }
-
-        // Constraints. Slacks ≥ 0.
-        for i in 0..ns {
-            if let Some(r) = self.qp.push_row(i, i + 1, 0.0) {
-                self.qp.row_mut(r)[i] = -1.0;
-                self.qp.set_key(r, row_key(RowKind::Slack, 0, i));
-            }
-        }
-        // Input ranges (4.8) and rates.
-        let m = self.model;
-        let (vref_lo, vref_hi) = self.vref_range();
-        let lims = [
-            (iu::VREF, vref_lo, vref_hi, self.p.vref_rate_mps2),
-            (
-                iu::CD,
-                -m.max_curvature,
-                m.max_curvature,
-                m.max_curvature_rate,
-            ),
-            (iu::BD, 0.0, m.max_brake, self.p.brake_rate_mps3),
-        ];
-        for j in 0..nb {
-            let base = ns + 3 * j;
-            for (iu_, lo, hi, rate) in lims {
-                let c = base + iu_;
-                let key = |t| row_key(RowKind::Input, c - ns, t);
-                self.push_bound(c, 1.0, hi, key(0));
-                self.push_bound(c, -1.0, -lo, key(1));
-                if j == 0 {
-                    // Against the last command, one control period.
-                    let last = u_last[iu_].clamp(lo, hi);
-                    let d = rate * self.dt;
-                    self.push_bound(c, 1.0, last + d, key(2));
-                    self.push_bound(c, -1.0, -(last - d), key(3));
-                } else {
-                    let d =
-                        rate * self.h * 0.5 * (self.block_len[j - 1] + self.block_len[j]) as f64;
-                    for (t, sgn) in [(2, 1.0), (3, -1.0)] {
-                        if let Some(r) = self.qp.push_row(c - 3, c + 1, d) {
-                            let row = self.qp.row_mut(r);
-                            row[c] = sgn;
-                            row[c - 3] = -sgn;
-                            self.qp.set_key(r, key(t));
-                        }
-                    }
-                }
-            }
-        }
-        // Soft state limits per step. The speed stays on the segment's side of zero, and the
-        // powertrain's range is mirrored in reverse gear (2.8 with vRef < 0).
-        let kappa = 1.0 / (m.t_steer * m.max_curvature_rate);
-        let reverse = self.seg.dir < 0;
-        let (v_lo, v_hi) = if reverse {
-            (m.v_min.min(0.0), 0.0)
-        } else {
-            (0.0, m.v_max)
-        };
-        let (pt_hi, pt_lo) = if reverse {
-            (m.max_engine_brake, m.max_drive)
-        } else {
-            (m.max_drive, m.max_engine_brake)
-        };
-        for k in 1..=n {
-            let hi = ns + 3 * (self.block_of[k - 1] + 1);
-            let cu = ns + 3 * self.block_of[k - 1];
-            let ck = self.cvec[k];
-            // v ≤ v_hi, −v ≤ −v_lo
-            self.push_state_row(k, 0, hi, &[(ix::V, 1.0)], &[], v_hi - ck[ix::V]);
-            self.push_state_row(k, 1, hi, &[(ix::V, -1.0)], &[], ck[ix::V] - v_lo);
-            // Powertrain (2.8) inside its saturation.
-            let pt0 = -m.k_p * ck[ix::V] + m.k_i * ck[ix::EI];
-            self.push_state_row(
-                k,
-                2,
-                hi,
-                &[(ix::V, -m.k_p), (ix::EI, m.k_i)],
-                &[(cu + iu::VREF, m.k_p)],
-                pt_hi - pt0,
-            );
-            self.push_state_row(
-                k,
-                3,
-                hi,
-                &[(ix::V, m.k_p), (ix::EI, -m.k_i)],
-                &[(cu + iu::VREF, -m.k_p)],
-                pt_lo + pt0,
-            );
-            // Steering rate (2.10): |c_d − c| ≤ T_steer ċ_max. Only at the first step of each
-            // block: c_d is constant over the block and the model's steering is linear,
-            // `c_{k+1} − c_d = (c_k − c_d) / (1 + h / T_steer)` (backward Euler, exact in the
-            // condensed QP), so |c_d − c| shrinks step by step and the later rows of a block are
-            // implied by its first (64 of the 80 rows with 8 blocks over 40 steps).
-            if k - 1 == self.block_start[self.block_of[k - 1]] {
-                self.push_state_row(
-                    k,
-                    4,
-                    hi,
-                    &[(ix::C, -kappa)],
-                    &[(cu + iu::CD, kappa)],
-                    1.0 + kappa * ck[ix::C],
-                );
-                self.push_state_row(
-                    k,
-                    5,
-                    hi,
-                    &[(ix::C, kappa)],
-                    &[(cu + iu::CD, -kappa)],
-                    1.0 - kappa * ck[ix::C],
-                );
-            }
-            // Lateral acceleration v² c ≤ a_lat, with v at the linearisation point: |c| ≤ a / v̄²,
-            // only where that is tighter than the curvature limit.
-            let vb = self.xbar[k][ix::V].abs();
-            let alat = self.p.max_lateral_accel_mps2;
-            if vb * vb * m.max_curvature > alat {
-                let cmax = alat / (vb * vb);
-                self.push_state_row(
-                    k,
-                    6,
-                    hi,
-                    &[(ix::C, 1.0 / cmax)],
-                    &[],
-                    1.0 - ck[ix::C] / cmax,
-                );
-                self.push_state_row(
-                    k,
-                    7,
-                    hi,
-                    &[(ix::C, -1.0 / cmax)],
-                    &[],
-                    1.0 + ck[ix::C] / cmax,
-                );
-            }
-        }
-        // Static obstacles: (4.9)–(4.14) at every step from the linearisation point.
-        let qp_static = self.qp_static;
-        let n_static = self.n_qp_static;
-        for (o, &(ox, oy, r)) in qp_static.iter().enumerate().take(n_static) {
-            for k in 1..=n {
-                self.push_obstacle_hyperplane(k, 1 + o, ox, oy, r, None);
-            }
-        }
-        // Moving obstacles by their methods.
-        let n_moving = self.n_moving;
-        for j in 0..n_moving {
-            let si = self.moving_sel[j];
-            let slack = 1 + n_static + j;
-            let slot = self.slots[si];
-            // Methods 1 and 3 guide the truck up to P1; once the leading circle (the front one,
-            // the rear one in reverse) has passed P1 the plane has done its work and the steps
-            // fall back to (4.9)–(4.14).
-            let (sn, cs) = self.xbar_sc[0];
-            let (dir, lead) = if self.seg.dir < 0 {
-                (-1.0, -self.circle_off[0])
-            } else {
-                (1.0, self.circle_off[self.n_circles - 1])
-            };
-            let passed =
-                |p1: (f64, f64)| dir * ((p1.0 - x0[ix::X]) * cs + (p1.1 - x0[ix::Y]) * sn) <= lead;
-            let behind_passed = passed(slot.p1_behind);
-            let ahead_passed = passed(slot.p1_ahead);
-            for k in 1..=n {
-                let (ox, oy, oh) = slot.pred[k];
-                let plane = match slot.method {
-                    Some(Method::TimeVarying) | None => None,
-                    Some(Method::PassBehind) if !behind_passed => {
-                        tangent_plane(slot.p1_behind, (ox, oy), slot.radius, oh, false)
-                    }
-                    Some(Method::PassAhead) if !ahead_passed => {
-                        tangent_plane(slot.p1_ahead, (ox, oy), slot.radius, oh, true)
-                    }
-                    Some(Method::PassBehind) | Some(Method::PassAhead) => None,
-                    Some(Method::Yield) => yield_plane((ox, oy), slot.radius, oh, slot.side),
-                };
-                // A plane that already cuts the truck where it stands now (the obstacle has
-                // passed, or P1 sits at its edge) says nothing useful about the avoidance: this
-                // step falls back to the single hyperplane of (4.9)–(4.14).
-                let plane = plane.filter(|pl| {
-                    (0..self.n_circles).all(|c| {
-                        let p = self.circle_at_lin(0, c);
-                        pl.violation(p.0, p.1) <= 0.0
-                    })
-                });
-                match plane {
-                    Some(pl) => self.push_plane_row(k, slack, pl.nx, pl.ny, pl.c, None),
-                    None => {
-                        // Method 4 proper only: the fall-back steps of Methods 1–3 keep the
-                        // plain (4.9)–(4.14) plane.
-                        let moving = slot.track.speed.abs() >= STANDING_SPEED_MPS
-                            && slot.method == Some(Method::TimeVarying);
-                        let oh = moving.then_some(oh);
-                        self.push_obstacle_hyperplane(k, slack, ox, oy, slot.radius, oh)
-                    }
-                }
-            }
-        }
-        // An obstacle slack that no row refers to (a moving obstacle whose every plane lies
-        // farther than `activation_m`; a static obstacle without rows has no slack at all, see
-        // `select_qp_static`) is 0 at the optimum whatever its cost; without its linear weight
-        // the unconstrained minimum is s = 0 instead of −slack_linear / (2 slack_quadratic),
-        // and the solver needs no active-set change for its bound `s ≥ 0`. Same optimum.
-        for i in 1..ns {
-            if !self.slack_used[i] {
-                self.qp.g[i] -= self.p.slack_linear;
-            }
-        }
-    }
-
-    /// `qbuf[ns..hi] = Σ coef · G_k[state]`.
-    fn state_row_into_qbuf(&mut self, k: usize, coefs: &[(usize, f64)], ns: usize, hi: usize) {
-        let cn = self.qp.cap_n();
-        self.qbuf[..hi].fill(0.0);
-        for &(st, c) in coefs {
-            if c == 0.0 {
-                continue;
-            }
-            let g = &self.gmat[(k * NX + st) * cn + ns..(k * NX + st) * cn + hi];
-            for (q, &gv) in self.qbuf[ns..hi].iter_mut().zip(g) {
-                *q += c * gv;
-            }
-        }
-    }
-
-    fn push_bound(&mut self, col: usize, sign: f64, b: f64, key: u32) {
-        if let Some(r) = self.qp.push_row(col, col + 1, b) {
-            self.qp.row_mut(r)[col] = sign;
-            self.qp.set_key(r, key);
-        } else {
-            self.row_overflow += 1;
-        }
-    }
-
-    /// A soft row `Σ coef·x_k[state] + Σ coef·z[col] − s_0 ≤ b` (b already net of `c_k`).
-    fn push_state_row(
-        &mut self,
-        k: usize,
-        idx: usize,
-        hi: usize,
-        states: &[(usize, f64)],
-        inputs: &[(usize, f64)],
-        b: f64,
-    ) {
-        let ns = self.ns();
-        self.state_row_into_qbuf(k, states, ns, hi);
-        let Some(r) = self.qp.push_row(0, hi, b) else {
-            self.row_overflow += 1;
-            return;
-        };
-        let row = self.qp.row_mut(r);
-        row[ns..hi].copy_from_slice(&self.qbuf[ns..hi]);
-        for &(c, v) in inputs {
-            row[c] += v;
-        }
-        row[0] = -1.0;
-        self.qp.set_key(r, row_key(RowKind::State, k, idx));
-    }
-
-    /// (4.9)–(4.14) for the footprint circle nearest the obstacle at the linearisation point.
-    /// The single hyperplane (4.9)–(4.14) between the truck at step k and the circle (ox, oy, r).
-    /// For a moving obstacle (`heading` given) the plane must not push the truck along the
-    /// obstacle's direction of travel, where the obstacle follows it (Method 4 against a
-    /// diagonal crosser fled ahead of it and was caught): that component of the normal is
-    /// removed, so the plane separates the truck sideways from the obstacle's track.
-    fn push_obstacle_hyperplane(
-        &mut self,
-        k: usize,
-        slack: usize,
-        ox: f64,
-        oy: f64,
-        r: f64,
-        heading: Option<f64>,
-    ) {
-        let (best, best_d2) = self.nearest_circle_at_lin(k, ox, oy);
-        let reach = r + self.p.activation_m;
-        if best_d2 > reach * reach {
-            return;
-        }
-        let xb = self.xbar[k];
-        let p = self.circle_at_lin(k, best);
-        let plane = match static_hyperplane(p.0, p.1, ox, oy, r) {
-            Some(pl) => match heading {
-                Some(h) => without_push_along(pl, (ox, oy), r, h),
-                None => pl,
-            },
-            None => {
-                // Centre on the obstacle's centre: push straight back along the heading.
-                let (s, c) = xb[ix::PSI].sin_cos();
-                obstacles::HalfPlane {
-                    nx: c,
-                    ny: s,
-                    c: c * (ox - r * c) + s * (oy - r * s),
-                }
-            }
-        };
-        self.push_plane_row(k, slack, plane.nx, plane.ny, plane.c, Some(best));
-    }
-
-    /// `n·p_circle(x_k) ≤ c + s`, with the circle position linearised in ψ about `x̄_k`.
-    /// `circle = None` picks the circle most on the wrong side at the linearisation point.
-    fn push_plane_row(
-        &mut self,
-        k: usize,
-        slack: usize,
-        nx: f64,
-        ny: f64,
-        c: f64,
-        circle: Option<usize>,
-    ) {
-        let xb = self.xbar[k];
-        let ci = match circle {
-            Some(ci) => ci,
-            None => {
-                let mut best = 0;
-                let mut worst = f64::NEG_INFINITY;
-                for i in 0..self.n_circles {
-                    let p = self.circle_at_lin(k, i);
-                    let v = nx * p.0 + ny * p.1 - c;
-                    if v > worst {
-                        worst = v;
-                        best = i;
-                    }
-                }
-                best
-            }
-        };
-        let pb = self.circle_at_lin(k, ci);
-        if nx * pb.0 + ny * pb.1 - c < -self.p.activation_m {
-            return;
-        }
-        let o = self.circle_off[ci];
-        let psi = xb[ix::PSI];
-        let (s, co) = self.xbar_sc[k];
-        let kap = o * (-nx * s + ny * co);
-        let cst = o * (nx * co + ny * s) - kap * psi;
-        let ck = self.cvec[k];
-        let b = c - cst - (nx * ck[ix::X] + ny * ck[ix::Y] + kap * ck[ix::PSI]);
-        let ns = self.ns();
-        let hi = ns + 3 * (self.block_of[k - 1] + 1);
-        self.state_row_into_qbuf(k, &[(ix::X, nx), (ix::Y, ny), (ix::PSI, kap)], ns, hi);
-        let Some(r) = self.qp.push_row(0, hi, b) else {
-            self.row_overflow += 1;
-            return;
-        };
-        let row = self.qp.row_mut(r);
-        row[ns..hi].copy_from_slice(&self.qbuf[ns..hi]);
-        row[slack] = -1.0;
-        self.slack_used[slack] = true;
-        // Keyed by obstacle (static position among those with rows, or moving position after
-        // all static ones) and step, so the hint follows the obstacle when rows before it change.
-        let obstacle = if slack <= self.n_qp_static {
-            slack - 1
-        } else {
-            MAX_QP_STATIC + slack - 1 - self.n_qp_static
-        };
-        self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
-    }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use ipc_types::{MapObstacle, MotionModel, PathPoint, MAX_PATH_POINTS};
-
-    fn mpc(method: &str) -> LowLevelMpc {
-        let text = format!(
-            "name = \"t\"\nseed = 1\nduration_s = 60.0\n[map]\nx_min = -50.0\nx_max = 250.0\n\
-             y_min = -100.0\ny_max = 100.0\n[start]\nx = 0.0\ny = 0.0\nheading = 0.0\n\
-             [goal]\nx = 150.0\ny = 0.0\nheading = 0.0\n[controller]\nkind = \"mpc\"\n\
-             moving_obstacle_method = {method}\n"
-        );
-        let loaded = config::load_scenario_str(&text, "t.toml").expect("scenario");
-        LowLevelMpc::new(&loaded.params).expect("mpc")
-    }
-
-    /// A straight path along `y` at 6 m/s, points every 0.5 m.
-    fn lane(y: f64) -> PathMsg {
-        let mut p = PathMsg {
-            request_id: 1,
-            status: PathStatus::NewPath,
-            ..Default::default()
-        };
-        let n = 400.min(MAX_PATH_POINTS);
-        for i in 0..n {
-            p.points[i] = PathPoint {
-                t: i as f64 * 0.5 / 6.0,
-                x: i as f64 * 0.5,
-                y,
-                heading: 0.0,
-                speed: 6.0,
-                curvature: 0.0,
-            };
-        }
-        p.count = n as u32;
-        p
-    }
-
-    fn track(x: f64, y: f64, heading: f64, speed: f64) -> TrackList {
-        let mut t = TrackList::default();
-        t.tracks[0] = Track {
-            x,
-            y,
-            heading,
-            speed,
-            radius: 1.0,
-            id: 7,
-            model: MotionModel::ConstantVelocity,
-            ..Default::default()
-        };
-        t.count = 1;
-        t
-    }
-
-    fn input<'a>(
-        x: f64,
-        y: f64,
-        v: f64,
-        path: &'a PathMsg,
-        map: &'a MapSnapshot,
-        tracks: &'a TrackList,
-        tick: u64,
-    ) -> MpcInput<'a> {
-        let mut estimate = EgoEstimate::default();
-        estimate.pose.x = x;
-        estimate.pose.y = y;
-        estimate.pose.speed = v;
-        MpcInput {
-            estimate,
-            path,
-            map,
-            tracks,
-            tick,
-            time_s: tick as f64 * 0.02,
-        }
-    }
-
-    #[test]
-    fn all_solves_of_a_tick_share_the_iteration_budget() {
-        // With `auto` a new conflict costs an extra candidate solve; with a tight budget the
-        // two solves together never use more than it.
-        let mut m = mpc("\"auto\"");
-        let budget = 12;
-        m.set_max_iterations(budget);
-        let path = lane(0.0);
-        let map = MapSnapshot::default();
-        let mut out = MpcOutput::default();
-        let mut two = 0;
-        for tick in 0..40u64 {
-            let t = tick as f64 * 0.02;
-            // Crossing from the left 20 m ahead, into the truck's way.
-            let tracks = track(20.0, 8.0 - 2.0 * t, -std::f64::consts::FRAC_PI_2, 2.0);
-            m.step(
-                &input(6.0 * t, 0.0, 6.0, &path, &map, &tracks, tick),
-                &mut out,
-            );
-            assert!(
-                out.iterations <= budget as u32,
-                "tick {tick}: {}",
-                out.iterations
-            );
-            if out.solves == 2 {
-                two += 1;
-            }
-        }
-        assert!(two > 0, "no tick evaluated a candidate method");
-    }
-
-    #[test]
-    fn selected_obstacles_far_from_the_plan_add_no_variable_and_change_nothing() {
-        // One obstacle beside the lane, within activation_m of the plan, and six within
-        // obstacle_range_m of the truck but 25 m to the side: the six are selected, get no
-        // row and (now) no slack, and the commands are those of the map without them.
-        let mut near = MapSnapshot::default();
-        near.obstacles[0] = MapObstacle {
-            x: 25.0,
-            y: 3.5,
-            radius: 1.0,
-            ..Default::default()
-        };
-        near.count = 1;
-        let mut crowded = near;
-        for i in 0..6 {
-            crowded.obstacles[1 + i] = MapObstacle {
-                x: 20.0 + 8.0 * i as f64,
-                y: if i % 2 == 0 { 25.0 } else { -25.0 },
-                radius: 1.0,
-                ..Default::default()
-            };
-        }
-        crowded.count = 7;
-        let path = lane(0.0);
-        let tracks = TrackList::default();
-        let (mut a, mut b) = (mpc("\"auto\""), mpc("\"auto\""));
-        let (mut oa, mut ob) = (MpcOutput::default(), MpcOutput::default());
-        for tick in 0..50u64 {
-            let x = 6.0 * tick as f64 * 0.02;
-            a.step(&input(x, 0.0, 6.0, &path, &near, &tracks, tick), &mut oa);
-            b.step(&input(x, 0.0, 6.0, &path, &crowded, &tracks, tick), &mut ob);
-            assert_eq!(oa.status, MpcStatus::Solved, "tick {tick}");
-            assert_eq!(b.n_static, 7, "tick {tick}: all seven are selected");
-            // State-limit slack, the near obstacle's slack, 8 blocks of 3 inputs.
-            assert_eq!((oa.qp_vars, ob.qp_vars), (26, 26), "tick {tick}");
-            assert_eq!(oa.qp_rows, ob.qp_rows, "tick {tick}");
-            assert_eq!(oa.actuation, ob.actuation, "tick {tick}");
-        }
-    }
-
-    #[test]
-    fn steering_rate_holds_at_every_step_with_rows_only_at_block_starts() {
-        // A 3.5 m lane change at 6 m/s asks for the steering rate's limit. The QP has the
-        // steering-rate rows only at the first step of each block; the solution must keep
-        // |c_d − c_k| ≤ T_steer ċ_max (+ the state slack) at every step all the same.
-        let mut m = mpc("\"auto\"");
-        let path = lane(3.5);
-        let (map, tracks) = (MapSnapshot::default(), TrackList::default());
-        let mut out = MpcOutput::default();
-        let mdl = m.model;
-        let cap = mdl.t_steer * mdl.max_curvature_rate;
-        let mut tightest: f64 = 0.0;
-        let mut est_c = 0.0;
-        for tick in 0..100u64 {
-            let mut inp = input(
-                6.0 * tick as f64 * 0.02,
-                0.0,
-                6.0,
-                &path,
-                &map,
-                &tracks,
-                tick,
-            );
-            inp.estimate.curvature = est_c;
-            m.step(&inp, &mut out);
-            assert_eq!(out.status, MpcStatus::Solved, "tick {tick}");
-            let s0 = m.sol[0];
-            let mut c = est_c.clamp(-mdl.max_curvature, mdl.max_curvature);
-            let r = m.h / mdl.t_steer;
-            for k in 1..=m.n {
-                let cd = m.sol_input(m.block_of[k - 1])[iu::CD];
-                c = (c + r * cd) / (1.0 + r);
-                let used = (cd - c).abs() / cap;
-                assert!(used <= 1.0 + s0 + 1e-7, "tick {tick} step {k}: {used}");
-                tightest = tightest.max(used);
-            }
-            // The truck follows its own curvature demand with the steering lag.
-            let cd0 = out.actuation.curvature_demand_1pm;
-            est_c += (cd0 - est_c) * (0.02 / mdl.t_steer);
-        }
-        assert!(
-            tightest > 0.9,
-            "the lane change never came near the limit: {tightest}"
-        );
-    }
-}
+mod tests;
