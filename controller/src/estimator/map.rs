@@ -41,8 +41,10 @@
 //! Capacities are fixed ([`MAX_MAP_OBSTACLES`], [`MAX_MAP_CANDIDATES`]); a candidate that cannot
 //! be entered because the map is full is counted once in `MapSnapshot::overflow`.
 
+use super::lowest_free_slot;
 use super::radar::GlobalDetection;
 use config::estimator::MapParams;
+use heapless::Vec as HVec;
 use ipc_types::{MapObstacle, MapSnapshot, MAX_MAP_OBSTACLES, MAX_RADAR_DETECTIONS};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 
@@ -234,7 +236,10 @@ fn motion_test(fit: &CandidateFit, ls: Option<&(Vector4<f64>, Matrix4<f64>)>) ->
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Candidate {
-    active: bool,
+    // The slot it would hold in a fixed array of [`MAX_MAP_CANDIDATES`] slots where a new
+    // candidate takes the lowest free one, which is what [`MapBuilder::candidates`] is ordered
+    // by (see there).
+    slot: usize,
     overflowed: bool,
     first_t: f64,
     last_t: f64,
@@ -253,9 +258,9 @@ struct Candidate {
 }
 
 impl Candidate {
-    fn start(g: &GlobalDetection, g_track: &GlobalDetection) -> Self {
+    fn start(slot: usize, g: &GlobalDetection, g_track: &GlobalDetection) -> Self {
         let mut c = Candidate {
-            active: true,
+            slot,
             first_t: g.t_s,
             ls: VelocityLs {
                 t0: g.t_s,
@@ -507,9 +512,14 @@ pub struct MapBuilder {
     p: MapParams,
     track_confirm_hits: u32,
     moving_speed_min_mps: f64,
-    entries: [Entry; MAX_MAP_OBSTACLES],
-    count: usize,
-    candidates: [Candidate; MAX_MAP_CANDIDATES],
+    /// Mapped obstacles in the order they entered (an index into it is what
+    /// [`MapBuilder::gate`] returns; one that walks away shifts the later ones up).
+    entries: HVec<Entry, MAX_MAP_OBSTACLES>,
+    /// Live candidates in slot order (`Candidate::slot`; a new one takes the lowest free
+    /// slot). The order they are visited in decides ties in the gate and the order of their
+    /// hand-overs and entries (so the obstacle ids and the tracks' order in the messages), and
+    /// is kept as it was when the candidates lived in a fixed array of slots.
+    candidates: HVec<Candidate, MAX_MAP_CANDIDATES>,
     version: u32,
     next_id: u32,
     counters: MapCounters,
@@ -529,7 +539,7 @@ impl MapBuilder {
     /// parameters (when a moving candidate is handed over).
     ///
     /// # Memory allocation
-    /// None (fixed arrays inside the value, about 30 kB).
+    /// None (heapless vectors inside the value, about 30 kB).
     pub fn new(
         p: &MapParams,
         track_confirm_hits: u32,
@@ -557,9 +567,8 @@ impl MapBuilder {
             p: p.clone(),
             track_confirm_hits: track_confirm_hits.max(2),
             moving_speed_min_mps,
-            entries: [Entry::default(); MAX_MAP_OBSTACLES],
-            count: 0,
-            candidates: [Candidate::default(); MAX_MAP_CANDIDATES],
+            entries: HVec::new(),
+            candidates: HVec::new(),
             version: 0,
             next_id: 1,
             counters: MapCounters::default(),
@@ -590,18 +599,17 @@ impl MapBuilder {
 
     /// Mapped obstacles.
     pub fn len(&self) -> usize {
-        self.count
+        self.entries.len()
     }
 
     /// True when nothing is mapped.
     pub fn is_empty(&self) -> bool {
-        self.count == 0
+        self.entries.is_empty()
     }
 
     /// Refined (unpublished) centre and radius of mapped obstacle `i`.
     pub fn refined(&self, i: usize) -> Option<(f64, f64, f64)> {
-        (i < self.count).then(|| {
-            let e = &self.entries[i];
+        self.entries.get(i).map(|e| {
             let (x, y) = e.centre();
             (x, y, e.radius())
         })
@@ -609,16 +617,16 @@ impl MapBuilder {
 
     /// Active candidates.
     pub fn candidate_count(&self) -> usize {
-        self.candidates.iter().filter(|c| c.active).count()
+        self.candidates.len()
     }
 
-    /// Calls `f(x, y, radius)` for every active candidate that looks static (no moving range
+    /// Calls `f(x, y, radius)` for every candidate that looks static (no moving range
     /// rate vote) and has at least `min_hits` detections: what the radar has seen but the map
     /// has not confirmed yet (the safety supervisor treats these as obstacles). Allocates
     /// nothing.
     pub fn for_each_static_candidate(&self, min_hits: u32, mut f: impl FnMut(f64, f64, f64)) {
         for c in &self.candidates {
-            if c.active && c.moving_votes == 0 && c.hits >= min_hits.max(1) {
+            if c.moving_votes == 0 && c.hits >= min_hits.max(1) {
                 let (x, y) = c.info.mean();
                 f(x, y, c.radius_sum / c.hits as f64);
             }
@@ -672,7 +680,7 @@ impl MapBuilder {
             if !any {
                 return;
             }
-            for (k, c) in claim.iter().enumerate().take(self.count) {
+            for (k, c) in claim.iter().enumerate().take(self.entries.len()) {
                 if let Some((i, d2)) = *c {
                     out[i] = Some((k, d2));
                     done[i] = true;
@@ -694,7 +702,7 @@ impl MapBuilder {
         let si = s.try_inverse()?;
         let (s00, s01, s11) = (si[(0, 0)], si[(0, 1)], si[(1, 1)]);
         let gate_max2 = self.p.gate_max_m * self.p.gate_max_m;
-        for (i, e) in self.entries[..self.count].iter().enumerate() {
+        for (i, e) in self.entries.iter().enumerate() {
             if skip(i) {
                 continue;
             }
@@ -722,7 +730,7 @@ impl MapBuilder {
     /// Refines mapped obstacle `i` with `g`; bumps the version when the published values are
     /// now off by more than the thresholds.
     pub fn absorb(&mut self, i: usize, g: &GlobalDetection) {
-        if i >= self.count {
+        if i >= self.entries.len() {
             return;
         }
         let mut info = Info::default();
@@ -735,7 +743,7 @@ impl MapBuilder {
     /// [`Self::absorb`], and the detection in the tracker's frame (`g_track`) goes into the
     /// obstacle's motion fit, which [`Self::end_scan`] checks.
     pub fn absorb_with(&mut self, i: usize, g: &GlobalDetection, g_track: &GlobalDetection) {
-        if i >= self.count {
+        if i >= self.entries.len() {
             return;
         }
         self.entries[i].observe_motion(g, g_track);
@@ -756,7 +764,7 @@ impl MapBuilder {
     /// A new version: every obstacle's published values catch up with its refinement (the
     /// planner replans on this version anyway, so the extra accuracy costs no replan).
     fn bump_version(&mut self) {
-        for e in self.entries[..self.count].iter_mut() {
+        for e in self.entries.iter_mut() {
             e.published.x = e.cx;
             e.published.y = e.cy;
             e.published.radius = e.radius();
@@ -795,14 +803,14 @@ impl MapBuilder {
             self.entries[di].merge(info, r, hits);
             self.counters.merged += 1;
             self.republish_if_moved(di);
-        } else if self.count < MAX_MAP_OBSTACLES {
-            self.entries[self.count] = Entry::new(info, radius_sum, hits, times, self.next_id);
+        } else {
+            let e = Entry::new(info, radius_sum, hits, times, self.next_id);
+            if self.entries.push(e).is_err() {
+                return false;
+            }
             self.next_id += 1;
-            self.count += 1;
             self.bump_version();
             self.counters.entered += 1;
-        } else {
-            return false;
         }
         true
     }
@@ -819,9 +827,6 @@ impl MapBuilder {
     pub fn add_to_candidates_with(&mut self, g: &GlobalDetection, g_track: &GlobalDetection) {
         let mut best: Option<(usize, f64)> = None;
         for (i, c) in self.candidates.iter().enumerate() {
-            if !c.active {
-                continue;
-            }
             let (px, py) = c.predicted(g.t_s);
             let d = (g.x - px).hypot(g.y - py);
             let r = c.fit.radius;
@@ -837,9 +842,13 @@ impl MapBuilder {
             self.candidates[i].add(g, g_track);
             return;
         }
-        if let Some(slot) = self.candidates.iter_mut().find(|c| !c.active) {
-            *slot = Candidate::start(g, g_track);
-        } else {
+        // The lowest free slot is also the position that keeps the list in slot order.
+        let k = lowest_free_slot(&self.candidates, |c| c.slot);
+        if self
+            .candidates
+            .insert(k, Candidate::start(k, g, g_track))
+            .is_err()
+        {
             self.counters.candidate_overflow += 1;
         }
     }
@@ -848,64 +857,23 @@ impl MapBuilder {
     /// are written to `to_tracker` (at most its length; the number written is returned).
     pub fn end_scan(&mut self, t_s: f64, to_tracker: &mut [CandidateFit]) -> usize {
         let mut handed = 0;
-        for ci in 0..MAX_MAP_CANDIDATES {
-            let c = self.candidates[ci];
-            if !c.active {
-                continue;
-            }
-            if t_s - c.last_t > self.p.candidate_timeout_s {
-                self.candidates[ci].active = false;
-                self.counters.candidates_expired += 1;
-                continue;
-            }
-            let fit = c.fit;
-            let ls = c.ls.at(fit.t_s);
-            let (significant, speed) = motion_test(&fit, ls.as_ref());
-            let rr_moving = c.moving_votes >= self.p.moving_votes;
-            let fit_moving = significant && speed > self.moving_speed_min_mps;
-            if (rr_moving || fit_moving) && c.hits >= self.track_confirm_hits {
-                if handed < to_tracker.len() {
-                    to_tracker[handed] = CandidateFit { ls, ..fit };
-                    handed += 1;
-                    self.counters.to_tracker += 1;
-                    self.candidates[ci].active = false;
-                }
-                continue;
-            }
-            let looks_moving = rr_moving || (significant && speed > self.p.static_speed_max_mps);
-            let urgent = c.moving_votes == 0 && c.hits >= self.p.urgent_confirm_hits && {
-                let (x, y) = c.info.mean();
-                let reach = self.ego.2 * self.p.urgent_time_s;
-                (x - self.ego.0).powi(2) + (y - self.ego.1).powi(2) < reach * reach
-            };
-            let static_ok = !looks_moving
-                && (urgent
-                    || (c.hits >= self.p.confirm_hits
-                        && c.last_t - c.first_t >= self.p.confirm_min_age_s));
-            if static_ok {
-                let mut times = [0.0; CANDIDATE_HISTORY];
-                for (t, h) in times.iter_mut().zip(&c.hist[..c.len]) {
-                    *t = h[0];
-                }
-                if self.enter(&c.info, c.radius_sum, c.hits, &times[..c.len]) {
-                    self.candidates[ci].active = false;
-                } else if !c.overflowed {
-                    // Kept (so its detections do not start new candidates), counted once.
-                    self.candidates[ci].overflowed = true;
-                    self.counters.map_overflow += 1;
-                }
+        let mut ci = 0;
+        while ci < self.candidates.len() {
+            if self.review_candidate(ci, t_s, to_tracker, &mut handed) {
+                ci += 1;
+            } else {
+                self.candidates.remove(ci);
             }
         }
         // Mapped obstacles that walk away: out of the map, into the tracker (a new version).
         let mut i = 0;
-        while i < self.count {
+        while i < self.entries.len() {
             let fit = self.entries[i].walked_away(ENTRY_MOTION_MIN_SPEED_MPS);
             match fit {
                 Some(f) if handed < to_tracker.len() => {
                     to_tracker[handed] = f;
                     handed += 1;
-                    self.entries.copy_within(i + 1..self.count, i);
-                    self.count -= 1;
+                    self.entries.remove(i);
                     self.counters.to_tracker += 1;
                     self.counters.unmapped_moving += 1;
                     self.bump_version();
@@ -914,6 +882,62 @@ impl MapBuilder {
             }
         }
         handed
+    }
+
+    /// [`Self::end_scan`] for candidate `ci`: expires it, hands it to the tracker (into
+    /// `to_tracker[*handed]`, while there is room) or enters it into the map. False when it
+    /// leaves the candidates.
+    fn review_candidate(
+        &mut self,
+        ci: usize,
+        t_s: f64,
+        to_tracker: &mut [CandidateFit],
+        handed: &mut usize,
+    ) -> bool {
+        let c = self.candidates[ci];
+        if t_s - c.last_t > self.p.candidate_timeout_s {
+            self.counters.candidates_expired += 1;
+            return false;
+        }
+        let fit = c.fit;
+        let ls = c.ls.at(fit.t_s);
+        let (significant, speed) = motion_test(&fit, ls.as_ref());
+        let rr_moving = c.moving_votes >= self.p.moving_votes;
+        let fit_moving = significant && speed > self.moving_speed_min_mps;
+        if (rr_moving || fit_moving) && c.hits >= self.track_confirm_hits {
+            if *handed < to_tracker.len() {
+                to_tracker[*handed] = CandidateFit { ls, ..fit };
+                *handed += 1;
+                self.counters.to_tracker += 1;
+                return false;
+            }
+            return true;
+        }
+        let looks_moving = rr_moving || (significant && speed > self.p.static_speed_max_mps);
+        let urgent = c.moving_votes == 0 && c.hits >= self.p.urgent_confirm_hits && {
+            let (x, y) = c.info.mean();
+            let reach = self.ego.2 * self.p.urgent_time_s;
+            (x - self.ego.0).powi(2) + (y - self.ego.1).powi(2) < reach * reach
+        };
+        let static_ok = !looks_moving
+            && (urgent
+                || (c.hits >= self.p.confirm_hits
+                    && c.last_t - c.first_t >= self.p.confirm_min_age_s));
+        if static_ok {
+            let mut times = [0.0; CANDIDATE_HISTORY];
+            for (t, h) in times.iter_mut().zip(&c.hist[..c.len]) {
+                *t = h[0];
+            }
+            if self.enter(&c.info, c.radius_sum, c.hits, &times[..c.len]) {
+                return false;
+            }
+            if !c.overflowed {
+                // Kept (so its detections do not start new candidates), counted once.
+                self.candidates[ci].overflowed = true;
+                self.counters.map_overflow += 1;
+            }
+        }
+        true
     }
 
     /// The mapped obstacle that a confirmed candidate at `(x, y)` with mean radius `r`,
@@ -925,7 +949,7 @@ impl MapBuilder {
     /// merging them would average their centres and radii and uncover both.
     fn duplicate_of(&self, x: f64, y: f64, r: f64, times: &[f64]) -> Option<usize> {
         let mut best: Option<(usize, f64)> = None;
-        for (i, e) in self.entries[..self.count].iter().enumerate() {
+        for (i, e) in self.entries.iter().enumerate() {
             let (cx, cy) = e.centre();
             let d = (x - cx).hypot(y - cy);
             let close = d < (0.5 * (r + e.r)).max(DUPLICATE_MIN_DISTANCE_M);
@@ -944,13 +968,9 @@ impl MapBuilder {
     /// Writes the published map.
     pub fn snapshot(&self, out: &mut MapSnapshot) {
         out.version = self.version;
-        out.count = self.count as u32;
+        out.count = self.entries.len() as u32;
         out.overflow = self.counters.map_overflow;
-        for (o, e) in out
-            .obstacles
-            .iter_mut()
-            .zip(self.entries[..self.count].iter())
-        {
+        for (o, e) in out.obstacles.iter_mut().zip(self.entries.iter()) {
             *o = e.published;
         }
     }

@@ -518,6 +518,36 @@ impl Estimator {
     }
 }
 
+/// Where a new item goes in a list of live items kept in slot order, each item holding (`slot`)
+/// the slot it would have in a fixed array where a new item takes the lowest free slot: the
+/// first position whose item's slot is not its position (or the end). It is also the lowest
+/// free slot, so inserting there with that slot keeps the list in slot order. The map's
+/// candidates and the tracker's tracks are kept so, because the order they are visited in
+/// shows in the messages.
+fn lowest_free_slot<T>(items: &[T], slot: impl Fn(&T) -> usize) -> usize {
+    items
+        .iter()
+        .enumerate()
+        .position(|(k, t)| slot(t) != k)
+        .unwrap_or(items.len())
+}
+
+#[cfg(test)]
+mod slot_order_tests {
+    use super::lowest_free_slot;
+
+    #[test]
+    fn a_new_item_takes_the_lowest_free_slot_in_slot_order() {
+        let slot = |s: &usize| *s;
+        assert_eq!(lowest_free_slot(&[], slot), 0);
+        assert_eq!(lowest_free_slot(&[0, 1, 2], slot), 3);
+        // Slot 1 was freed: the new item goes between 0 and 2, as in a fixed array.
+        assert_eq!(lowest_free_slot(&[0, 2, 3], slot), 1);
+        assert_eq!(lowest_free_slot(&[1, 2], slot), 0);
+        assert_eq!(lowest_free_slot(&[0, 1, 4], slot), 2);
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests_support {
     /// The compiled-in default parameters.

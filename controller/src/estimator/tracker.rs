@@ -30,9 +30,11 @@
 //! closed form (CP: still; CV: straight line; CT: circular arc), so the MPC side gets the same
 //! prediction from the message as from the filter.
 
+use super::lowest_free_slot;
 use super::map::CandidateFit;
 use super::radar::{EgoAtScan, GlobalDetection, RadarModel};
 use config::estimator::TrackerParams;
+use heapless::Vec as HVec;
 use ipc_types::geometry::wrap_angle;
 use ipc_types::{MotionModel, Track, TrackList, MAX_TRACKS};
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
@@ -71,12 +73,9 @@ pub const M_CV: usize = 1;
 /// Index of the coordinated-turn model.
 pub const M_CT: usize = 2;
 
-/// Lifecycle of a track.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Lifecycle of a live track (a deleted one leaves the tracker).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TrackStatus {
-    /// Slot free.
-    #[default]
-    Deleted,
     /// Born, not yet published.
     Tentative,
     /// Published.
@@ -94,8 +93,11 @@ struct Bank {
     mu: [f64; 3],
 }
 
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 struct Slot {
+    // The slot it would hold in a fixed array of [`MAX_TRACKS`] slots where a new track takes
+    // the lowest free one, which is what [`Tracker::slots`] is ordered by (see there).
+    slot: usize,
     status: TrackStatus,
     id: u32,
     bank: Bank,
@@ -153,7 +155,10 @@ pub enum TrackerInitError {
 #[derive(Debug, Clone)]
 pub struct Tracker {
     p: TrackerParams,
-    slots: [Slot; MAX_TRACKS],
+    /// Live tracks in slot order (`Slot::slot`; a new one takes the lowest free slot). The
+    /// order is that of the published [`TrackList`], and is kept as it was when the tracks
+    /// lived in a fixed array of slots. An index into it is what [`Tracker::gate`] returns.
+    slots: HVec<Slot, MAX_TRACKS>,
     next_id: u32,
     counters: TrackerCounters,
     // Tracker frame → published frame: rotation δψ, translation.
@@ -644,7 +649,7 @@ impl Tracker {
     /// An empty tracker.
     ///
     /// # Memory allocation
-    /// None (fixed array of [`MAX_TRACKS`] slots inside the value).
+    /// None (a heapless vector of [`MAX_TRACKS`] tracks inside the value).
     pub fn new(p: &TrackerParams) -> Result<Self, TrackerInitError> {
         let pos = [
             p.cp_position_psd,
@@ -664,7 +669,7 @@ impl Tracker {
         }
         Ok(Self {
             p: p.clone(),
-            slots: [Slot::default(); MAX_TRACKS],
+            slots: HVec::new(),
             next_id: 1,
             counters: TrackerCounters::default(),
             frame: (0.0, 0.0, 0.0),
@@ -678,10 +683,7 @@ impl Tracker {
 
     /// Live tracks (tentative and confirmed).
     pub fn len(&self) -> usize {
-        self.slots
-            .iter()
-            .filter(|s| s.status != TrackStatus::Deleted)
-            .count()
+        self.slots.len()
     }
 
     /// True when no track is live.
@@ -691,17 +693,14 @@ impl Tracker {
 
     /// Model probabilities `[CP, CV, CT]` of track `id`.
     pub fn model_probabilities(&self, id: u32) -> Option<[f64; 3]> {
-        self.slots
-            .iter()
-            .find(|s| s.status != TrackStatus::Deleted && s.id == id)
-            .map(|s| s.bank.mu)
+        self.slots.iter().find(|s| s.id == id).map(|s| s.bank.mu)
     }
 
     /// Turn rate of the coordinated-turn filter of track `id` and its σ (diagnostics).
     pub fn ct_turn_rate(&self, id: u32) -> Option<(f64, f64)> {
         self.slots
             .iter()
-            .find(|s| s.status != TrackStatus::Deleted && s.id == id)
+            .find(|s| s.id == id)
             .map(|s| (s.bank.ct_x[4], s.bank.ct_p[(4, 4)].max(0.0).sqrt()))
     }
 
@@ -723,21 +722,18 @@ impl Tracker {
     /// Start of a scan at `t_s`: predicts every track to it.
     pub fn begin_scan(&mut self, t_s: f64) {
         for s in self.slots.iter_mut() {
-            if s.status == TrackStatus::Deleted {
-                continue;
-            }
             s.bank.predict(t_s - s.t_s, &self.p);
             s.t_s = s.t_s.max(t_s);
             s.hit_this_scan = false;
         }
     }
 
-    /// The best track for `g` (not yet updated this scan): `(slot, squared Mahalanobis
-    /// distance)`.
+    /// The best track for `g` (not yet updated this scan): `(index, squared Mahalanobis
+    /// distance)`, the index for [`Tracker::update`].
     pub fn gate(&self, g: &GlobalDetection) -> Option<(usize, f64)> {
         let mut best: Option<(usize, f64)> = None;
         for (i, s) in self.slots.iter().enumerate() {
-            if s.status == TrackStatus::Deleted || s.hit_this_scan {
+            if s.hit_this_scan {
                 continue;
             }
             let (x, p) = s
@@ -756,14 +752,11 @@ impl Tracker {
         best
     }
 
-    /// Updates track `slot` with `g`.
-    pub fn update(&mut self, slot: usize, g: &GlobalDetection) {
-        let Some(s) = self.slots.get_mut(slot) else {
+    /// Updates track `index` (from [`Tracker::gate`]) with `g`.
+    pub fn update(&mut self, index: usize, g: &GlobalDetection) {
+        let Some(s) = self.slots.get_mut(index) else {
             return;
         };
-        if s.status == TrackStatus::Deleted {
-            return;
-        }
         if s.bank.update(g) {
             s.hit_this_scan = true;
             s.last_hit_s = g.t_s;
@@ -790,9 +783,6 @@ impl Tracker {
         let v_min = self.p.moving_speed_min_mps;
         let mut reacquire: Option<(usize, f64)> = None;
         for (i, s) in self.slots.iter().enumerate() {
-            if s.status == TrackStatus::Deleted {
-                continue;
-            }
             let missed = f.t_s - s.last_hit_s;
             if missed < REACQUIRE_MIN_MISSED_S
                 || (f.radius - s.radius).abs() > 1.0_f64.max(0.5 * s.radius)
@@ -819,15 +809,10 @@ impl Tracker {
             self.counters.reacquired += 1;
             return;
         }
-        let Some(s) = self
-            .slots
-            .iter_mut()
-            .find(|s| s.status == TrackStatus::Deleted)
-        else {
-            self.counters.overflow += 1;
-            return;
-        };
-        *s = Slot {
+        // The lowest free slot is also the position that keeps the list in slot order.
+        let k = lowest_free_slot(&self.slots, |s| s.slot);
+        let s = Slot {
+            slot: k,
             status: TrackStatus::Tentative,
             id: self.next_id,
             bank: Bank::from_fit(f),
@@ -840,16 +825,17 @@ impl Tracker {
             radius_n: f.n.max(1),
             hit_this_scan: true,
         };
+        if self.slots.insert(k, s).is_err() {
+            self.counters.overflow += 1;
+            return;
+        }
         self.next_id = self.next_id.wrapping_add(1).max(1);
         self.counters.born += 1;
     }
 
     /// End of a scan at `t_s`: deletes tracks that were missed too long.
     pub fn end_scan(&mut self, t_s: f64, ego: &EgoAtScan, radar: &RadarModel) {
-        for s in self.slots.iter_mut() {
-            if s.status == TrackStatus::Deleted {
-                continue;
-            }
+        self.slots.retain(|s| {
             let missed = t_s - s.last_hit_s;
             let (x, _) = s
                 .bank
@@ -861,10 +847,11 @@ impl Tracker {
                 self.p.coast_s
             };
             if missed > limit {
-                s.status = TrackStatus::Deleted;
                 self.counters.deleted += 1;
+                return false;
             }
-        }
+            true
+        });
     }
 
     /// Removes and returns one confirmed track that has been observed for at least
@@ -874,33 +861,31 @@ impl Tracker {
     /// test is repeated every scan). The position is the constant-position filter's, in the
     /// published (global) frame, with its covariance. `None` when there is no such track.
     pub fn take_standing(&mut self, t_s: f64, min_age_s: f64, v_max: f64) -> Option<StandingTrack> {
-        let (d, _, _) = self.frame;
-        let (sd, cd) = d.sin_cos();
-        for s in self.slots.iter_mut() {
+        let i = self.slots.iter().position(|s| {
             if s.status != TrackStatus::Confirmed || t_s - s.born_s < min_age_s {
-                continue;
+                return false;
             }
             let b = &s.bank;
             let cv = b.cv_speed() + 3.0 * b.cv_speed_var().max(0.0).sqrt();
             let ct = b.ct_x[2].abs() + 3.0 * b.ct_p[(2, 2)].max(0.0).sqrt();
-            if !(cv < v_max && ct < v_max) {
-                continue;
-            }
-            let (x, y) = (b.cp_x[0], b.cp_x[1]);
-            let rot = Matrix2::new(cd, -sd, sd, cd);
-            let cov = rot * b.cp_p * rot.transpose();
-            s.status = TrackStatus::Deleted;
-            self.counters.to_map += 1;
-            let (tx, ty) = (self.frame.1, self.frame.2);
-            return Some(StandingTrack {
-                x: cd * x - sd * y + tx,
-                y: sd * x + cd * y + ty,
-                cov,
-                radius: s.radius,
-                updates: s.updates,
-            });
-        }
-        None
+            cv < v_max && ct < v_max
+        })?;
+        let s = self.slots.remove(i);
+        let (d, _, _) = self.frame;
+        let (sd, cd) = d.sin_cos();
+        let b = &s.bank;
+        let (x, y) = (b.cp_x[0], b.cp_x[1]);
+        let rot = Matrix2::new(cd, -sd, sd, cd);
+        let cov = rot * b.cp_p * rot.transpose();
+        self.counters.to_map += 1;
+        let (tx, ty) = (self.frame.1, self.frame.2);
+        Some(StandingTrack {
+            x: cd * x - sd * y + tx,
+            y: sd * x + cd * y + ty,
+            cov,
+            radius: s.radius,
+            updates: s.updates,
+        })
     }
 
     /// Writes the confirmed tracks, predicted to `t_s`, into `out`.
@@ -942,10 +927,7 @@ impl Tracker {
     /// Predicted position of track `id` at time `t_s + dt_s` (`t_s` is usually the tick time
     /// the published [`TrackList`] refers to), or `None` when there is no such track.
     pub fn predict(&self, id: u32, t_s: f64, dt_s: f64) -> Option<(f64, f64)> {
-        let s = self
-            .slots
-            .iter()
-            .find(|s| s.status != TrackStatus::Deleted && s.id == id)?;
+        let s = self.slots.iter().find(|s| s.id == id)?;
         let (x, y, heading, speed, turn_rate, model) = s.bank.fields(self.p.moving_speed_min_mps);
         let tr = Track {
             x,
