@@ -41,8 +41,10 @@
 //! Capacities are fixed ([`MAX_MAP_OBSTACLES`], [`MAX_MAP_CANDIDATES`]); a candidate that cannot
 //! be entered because the map is full is counted once in `MapSnapshot::overflow`.
 
+use super::lowest_free_slot;
 use super::radar::GlobalDetection;
 use config::estimator::MapParams;
+use heapless::Vec as HVec;
 use ipc_types::{MapObstacle, MapSnapshot, MAX_MAP_OBSTACLES, MAX_RADAR_DETECTIONS};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 
@@ -234,7 +236,10 @@ fn motion_test(fit: &CandidateFit, ls: Option<&(Vector4<f64>, Matrix4<f64>)>) ->
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Candidate {
-    active: bool,
+    // The slot it would hold in a fixed array of [`MAX_MAP_CANDIDATES`] slots where a new
+    // candidate takes the lowest free one, which is what [`MapBuilder::candidates`] is ordered
+    // by (see there).
+    slot: usize,
     overflowed: bool,
     first_t: f64,
     last_t: f64,
@@ -253,9 +258,9 @@ struct Candidate {
 }
 
 impl Candidate {
-    fn start(g: &GlobalDetection, g_track: &GlobalDetection) -> Self {
+    fn start(slot: usize, g: &GlobalDetection, g_track: &GlobalDetection) -> Self {
         let mut c = Candidate {
-            active: true,
+            slot,
             first_t: g.t_s,
             ls: VelocityLs {
                 t0: g.t_s,
@@ -507,9 +512,14 @@ pub struct MapBuilder {
     p: MapParams,
     track_confirm_hits: u32,
     moving_speed_min_mps: f64,
-    entries: [Entry; MAX_MAP_OBSTACLES],
-    count: usize,
-    candidates: [Candidate; MAX_MAP_CANDIDATES],
+    /// Mapped obstacles in the order they entered (an index into it is what
+    /// [`MapBuilder::gate`] returns; one that walks away shifts the later ones up).
+    entries: HVec<Entry, MAX_MAP_OBSTACLES>,
+    /// Live candidates in slot order (`Candidate::slot`; a new one takes the lowest free
+    /// slot). The order they are visited in decides ties in the gate and the order of their
+    /// hand-overs and entries (so the obstacle ids and the tracks' order in the messages), and
+    /// is kept as it was when the candidates lived in a fixed array of slots.
+    candidates: HVec<Candidate, MAX_MAP_CANDIDATES>,
     version: u32,
     next_id: u32,
     counters: MapCounters,
@@ -529,7 +539,7 @@ impl MapBuilder {
     /// parameters (when a moving candidate is handed over).
     ///
     /// # Memory allocation
-    /// None (fixed arrays inside the value, about 30 kB).
+    /// None (heapless vectors inside the value, about 30 kB).
     pub fn new(
         p: &MapParams,
         track_confirm_hits: u32,
@@ -557,9 +567,8 @@ impl MapBuilder {
             p: p.clone(),
             track_confirm_hits: track_confirm_hits.max(2),
             moving_speed_min_mps,
-            entries: [Entry::default(); MAX_MAP_OBSTACLES],
-            count: 0,
-            candidates: [Candidate::default(); MAX_MAP_CANDIDATES],
+            entries: HVec::new(),
+            candidates: HVec::new(),
             version: 0,
             next_id: 1,
             counters: MapCounters::default(),
@@ -590,18 +599,17 @@ impl MapBuilder {
 
     /// Mapped obstacles.
     pub fn len(&self) -> usize {
-        self.count
+        self.entries.len()
     }
 
     /// True when nothing is mapped.
     pub fn is_empty(&self) -> bool {
-        self.count == 0
+        self.entries.is_empty()
     }
 
     /// Refined (unpublished) centre and radius of mapped obstacle `i`.
     pub fn refined(&self, i: usize) -> Option<(f64, f64, f64)> {
-        (i < self.count).then(|| {
-            let e = &self.entries[i];
+        self.entries.get(i).map(|e| {
             let (x, y) = e.centre();
             (x, y, e.radius())
         })
@@ -609,16 +617,16 @@ impl MapBuilder {
 
     /// Active candidates.
     pub fn candidate_count(&self) -> usize {
-        self.candidates.iter().filter(|c| c.active).count()
+        self.candidates.len()
     }
 
-    /// Calls `f(x, y, radius)` for every active candidate that looks static (no moving range
+    /// Calls `f(x, y, radius)` for every candidate that looks static (no moving range
     /// rate vote) and has at least `min_hits` detections: what the radar has seen but the map
     /// has not confirmed yet (the safety supervisor treats these as obstacles). Allocates
     /// nothing.
     pub fn for_each_static_candidate(&self, min_hits: u32, mut f: impl FnMut(f64, f64, f64)) {
         for c in &self.candidates {
-            if c.active && c.moving_votes == 0 && c.hits >= min_hits.max(1) {
+            if c.moving_votes == 0 && c.hits >= min_hits.max(1) {
                 let (x, y) = c.info.mean();
                 f(x, y, c.radius_sum / c.hits as f64);
             }
@@ -672,7 +680,7 @@ impl MapBuilder {
             if !any {
                 return;
             }
-            for (k, c) in claim.iter().enumerate().take(self.count) {
+            for (k, c) in claim.iter().enumerate().take(self.entries.len()) {
                 if let Some((i, d2)) = *c {
                     out[i] = Some((k, d2));
                     done[i] = true;
@@ -694,7 +702,7 @@ impl MapBuilder {
         let si = s.try_inverse()?;
         let (s00, s01, s11) = (si[(0, 0)], si[(0, 1)], si[(1, 1)]);
         let gate_max2 = self.p.gate_max_m * self.p.gate_max_m;
-        for (i, e) in self.entries[..self.count].iter().enumerate() {
+        for (i, e) in self.entries.iter().enumerate() {
             if skip(i) {
                 continue;
             }
@@ -722,7 +730,7 @@ impl MapBuilder {
     /// Refines mapped obstacle `i` with `g`; bumps the version when the published values are
     /// now off by more than the thresholds.
     pub fn absorb(&mut self, i: usize, g: &GlobalDetection) {
-        if i >= self.count {
+        if i >= self.entries.len() {
             return;
         }
         let mut info = Info::default();
@@ -735,7 +743,7 @@ impl MapBuilder {
     /// [`Self::absorb`], and the detection in the tracker's frame (`g_track`) goes into the
     /// obstacle's motion fit, which [`Self::end_scan`] checks.
     pub fn absorb_with(&mut self, i: usize, g: &GlobalDetection, g_track: &GlobalDetection) {
-        if i >= self.count {
+        if i >= self.entries.len() {
             return;
         }
         self.entries[i].observe_motion(g, g_track);
@@ -756,7 +764,7 @@ impl MapBuilder {
     /// A new version: every obstacle's published values catch up with its refinement (the
     /// planner replans on this version anyway, so the extra accuracy costs no replan).
     fn bump_version(&mut self) {
-        for e in self.entries[..self.count].iter_mut() {
+        for e in self.entries.iter_mut() {
             e.published.x = e.cx;
             e.published.y = e.cy;
             e.published.radius = e.radius();
@@ -795,14 +803,14 @@ impl MapBuilder {
             self.entries[di].merge(info, r, hits);
             self.counters.merged += 1;
             self.republish_if_moved(di);
-        } else if self.count < MAX_MAP_OBSTACLES {
-            self.entries[self.count] = Entry::new(info, radius_sum, hits, times, self.next_id);
+        } else {
+            let e = Entry::new(info, radius_sum, hits, times, self.next_id);
+            if self.entries.push(e).is_err() {
+                return false;
+            }
             self.next_id += 1;
-            self.count += 1;
             self.bump_version();
             self.counters.entered += 1;
-        } else {
-            return false;
         }
         true
     }
@@ -819,9 +827,6 @@ impl MapBuilder {
     pub fn add_to_candidates_with(&mut self, g: &GlobalDetection, g_track: &GlobalDetection) {
         let mut best: Option<(usize, f64)> = None;
         for (i, c) in self.candidates.iter().enumerate() {
-            if !c.active {
-                continue;
-            }
             let (px, py) = c.predicted(g.t_s);
             let d = (g.x - px).hypot(g.y - py);
             let r = c.fit.radius;
@@ -837,9 +842,13 @@ impl MapBuilder {
             self.candidates[i].add(g, g_track);
             return;
         }
-        if let Some(slot) = self.candidates.iter_mut().find(|c| !c.active) {
-            *slot = Candidate::start(g, g_track);
-        } else {
+        // The lowest free slot is also the position that keeps the list in slot order.
+        let k = lowest_free_slot(&self.candidates, |c| c.slot);
+        if self
+            .candidates
+            .insert(k, Candidate::start(k, g, g_track))
+            .is_err()
+        {
             self.counters.candidate_overflow += 1;
         }
     }
@@ -848,64 +857,23 @@ impl MapBuilder {
     /// are written to `to_tracker` (at most its length; the number written is returned).
     pub fn end_scan(&mut self, t_s: f64, to_tracker: &mut [CandidateFit]) -> usize {
         let mut handed = 0;
-        for ci in 0..MAX_MAP_CANDIDATES {
-            let c = self.candidates[ci];
-            if !c.active {
-                continue;
-            }
-            if t_s - c.last_t > self.p.candidate_timeout_s {
-                self.candidates[ci].active = false;
-                self.counters.candidates_expired += 1;
-                continue;
-            }
-            let fit = c.fit;
-            let ls = c.ls.at(fit.t_s);
-            let (significant, speed) = motion_test(&fit, ls.as_ref());
-            let rr_moving = c.moving_votes >= self.p.moving_votes;
-            let fit_moving = significant && speed > self.moving_speed_min_mps;
-            if (rr_moving || fit_moving) && c.hits >= self.track_confirm_hits {
-                if handed < to_tracker.len() {
-                    to_tracker[handed] = CandidateFit { ls, ..fit };
-                    handed += 1;
-                    self.counters.to_tracker += 1;
-                    self.candidates[ci].active = false;
-                }
-                continue;
-            }
-            let looks_moving = rr_moving || (significant && speed > self.p.static_speed_max_mps);
-            let urgent = c.moving_votes == 0 && c.hits >= self.p.urgent_confirm_hits && {
-                let (x, y) = c.info.mean();
-                let reach = self.ego.2 * self.p.urgent_time_s;
-                (x - self.ego.0).powi(2) + (y - self.ego.1).powi(2) < reach * reach
-            };
-            let static_ok = !looks_moving
-                && (urgent
-                    || (c.hits >= self.p.confirm_hits
-                        && c.last_t - c.first_t >= self.p.confirm_min_age_s));
-            if static_ok {
-                let mut times = [0.0; CANDIDATE_HISTORY];
-                for (t, h) in times.iter_mut().zip(&c.hist[..c.len]) {
-                    *t = h[0];
-                }
-                if self.enter(&c.info, c.radius_sum, c.hits, &times[..c.len]) {
-                    self.candidates[ci].active = false;
-                } else if !c.overflowed {
-                    // Kept (so its detections do not start new candidates), counted once.
-                    self.candidates[ci].overflowed = true;
-                    self.counters.map_overflow += 1;
-                }
+        let mut ci = 0;
+        while ci < self.candidates.len() {
+            if self.review_candidate(ci, t_s, to_tracker, &mut handed) {
+                ci += 1;
+            } else {
+                self.candidates.remove(ci);
             }
         }
         // Mapped obstacles that walk away: out of the map, into the tracker (a new version).
         let mut i = 0;
-        while i < self.count {
+        while i < self.entries.len() {
             let fit = self.entries[i].walked_away(ENTRY_MOTION_MIN_SPEED_MPS);
             match fit {
                 Some(f) if handed < to_tracker.len() => {
                     to_tracker[handed] = f;
                     handed += 1;
-                    self.entries.copy_within(i + 1..self.count, i);
-                    self.count -= 1;
+                    self.entries.remove(i);
                     self.counters.to_tracker += 1;
                     self.counters.unmapped_moving += 1;
                     self.bump_version();
@@ -914,6 +882,62 @@ impl MapBuilder {
             }
         }
         handed
+    }
+
+    /// [`Self::end_scan`] for candidate `ci`: expires it, hands it to the tracker (into
+    /// `to_tracker[*handed]`, while there is room) or enters it into the map. False when it
+    /// leaves the candidates.
+    fn review_candidate(
+        &mut self,
+        ci: usize,
+        t_s: f64,
+        to_tracker: &mut [CandidateFit],
+        handed: &mut usize,
+    ) -> bool {
+        let c = self.candidates[ci];
+        if t_s - c.last_t > self.p.candidate_timeout_s {
+            self.counters.candidates_expired += 1;
+            return false;
+        }
+        let fit = c.fit;
+        let ls = c.ls.at(fit.t_s);
+        let (significant, speed) = motion_test(&fit, ls.as_ref());
+        let rr_moving = c.moving_votes >= self.p.moving_votes;
+        let fit_moving = significant && speed > self.moving_speed_min_mps;
+        if (rr_moving || fit_moving) && c.hits >= self.track_confirm_hits {
+            if *handed < to_tracker.len() {
+                to_tracker[*handed] = CandidateFit { ls, ..fit };
+                *handed += 1;
+                self.counters.to_tracker += 1;
+                return false;
+            }
+            return true;
+        }
+        let looks_moving = rr_moving || (significant && speed > self.p.static_speed_max_mps);
+        let urgent = c.moving_votes == 0 && c.hits >= self.p.urgent_confirm_hits && {
+            let (x, y) = c.info.mean();
+            let reach = self.ego.2 * self.p.urgent_time_s;
+            (x - self.ego.0).powi(2) + (y - self.ego.1).powi(2) < reach * reach
+        };
+        let static_ok = !looks_moving
+            && (urgent
+                || (c.hits >= self.p.confirm_hits
+                    && c.last_t - c.first_t >= self.p.confirm_min_age_s));
+        if static_ok {
+            let mut times = [0.0; CANDIDATE_HISTORY];
+            for (t, h) in times.iter_mut().zip(&c.hist[..c.len]) {
+                *t = h[0];
+            }
+            if self.enter(&c.info, c.radius_sum, c.hits, &times[..c.len]) {
+                return false;
+            }
+            if !c.overflowed {
+                // Kept (so its detections do not start new candidates), counted once.
+                self.candidates[ci].overflowed = true;
+                self.counters.map_overflow += 1;
+            }
+        }
+        true
     }
 
     /// The mapped obstacle that a confirmed candidate at `(x, y)` with mean radius `r`,
@@ -925,7 +949,7 @@ impl MapBuilder {
     /// merging them would average their centres and radii and uncover both.
     fn duplicate_of(&self, x: f64, y: f64, r: f64, times: &[f64]) -> Option<usize> {
         let mut best: Option<(usize, f64)> = None;
-        for (i, e) in self.entries[..self.count].iter().enumerate() {
+        for (i, e) in self.entries.iter().enumerate() {
             let (cx, cy) = e.centre();
             let d = (x - cx).hypot(y - cy);
             let close = d < (0.5 * (r + e.r)).max(DUPLICATE_MIN_DISTANCE_M);
@@ -944,563 +968,16 @@ impl MapBuilder {
     /// Writes the published map.
     pub fn snapshot(&self, out: &mut MapSnapshot) {
         out.version = self.version;
-        out.count = self.count as u32;
+        out.count = self.entries.len() as u32;
         out.overflow = self.counters.map_overflow;
-        for (o, e) in out
-            .obstacles
-            .iter_mut()
-            .zip(self.entries[..self.count].iter())
-        {
+        for (o, e) in out.obstacles.iter_mut().zip(self.entries.iter()) {
             *o = e.published;
         }
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
+mod tests;
 
-    fn det(t: f64, x: f64, y: f64, r: f64) -> GlobalDetection {
-        GlobalDetection {
-            t_s: t,
-            x,
-            y,
-            cov: Matrix2::new(0.04, 0.0, 0.0, 0.04),
-            cov_sensor: Matrix2::new(0.04, 0.0, 0.0, 0.04),
-            radius: r,
-            range_rate: 0.0,
-            range_rate_var: 0.01,
-            range_rate_residual: 0.0,
-            moving: false,
-            radar_x: 0.0,
-            radar_y: 0.0,
-            radar_vx: 0.0,
-            radar_vy: 0.0,
-        }
-    }
-
-    fn builder() -> MapBuilder {
-        let d = crate::estimator::tests_support::defaults();
-        let e = &d.controller.estimator;
-        MapBuilder::new(
-            &e.map,
-            e.tracker.confirm_hits,
-            e.tracker.moving_speed_min_mps,
-        )
-        .unwrap()
-    }
-
-    fn scan(m: &mut MapBuilder, g: &GlobalDetection) -> usize {
-        let mut buf = [CandidateFit::default(); 4];
-        match m.gate(g) {
-            Some((i, _)) => m.absorb(i, g),
-            None => m.add_to_candidates(g),
-        }
-        m.end_scan(g.t_s, &mut buf)
-    }
-
-    /// [`scan`] with the motion fit fed (the tracker frame equal to the global one): the
-    /// number handed to the tracker.
-    fn scan_with_motion(m: &mut MapBuilder, g: &GlobalDetection) -> usize {
-        let mut buf = [CandidateFit::default(); 4];
-        match m.gate(g) {
-            Some((i, _)) => m.absorb_with(i, g, g),
-            None => m.add_to_candidates(g),
-        }
-        m.end_scan(g.t_s, &mut buf)
-    }
-
-    /// Deterministic ±`a` jitter, different per scan and axis.
-    fn jitter(k: usize, a: f64) -> (f64, f64) {
-        let u = ((k * 7919) % 1000) as f64 / 1000.0 - 0.5;
-        let w = ((k * 104_729) % 1000) as f64 / 1000.0 - 0.5;
-        (2.0 * a * u, 2.0 * a * w)
-    }
-
-    #[test]
-    fn a_mapped_obstacle_that_walks_away_goes_to_the_tracker_and_a_static_one_stays() {
-        // Static for 3 s (mapped), then walking at 0.3 m/s across: out of the map and handed
-        // to the tracker within a few seconds (a walking-pace crosser's range rate is that of
-        // a static object, so only the position fit can tell).
-        let mut m = builder();
-        let mut snap = MapSnapshot::default();
-        let mut handed_at = None;
-        for k in 0..300 {
-            let t = k as f64 * 0.05;
-            let y = 5.0 + if t > 3.0 { 0.3 * (t - 3.0) } else { 0.0 };
-            let (jx, jy) = jitter(k, 0.1);
-            let n = scan_with_motion(&mut m, &det(t, 10.0 + jx, y + jy, 1.0));
-            if t < 3.0 {
-                m.snapshot(&mut snap);
-                assert_eq!(n, 0, "handed while standing, t {t}");
-            }
-            if n > 0 && handed_at.is_none() {
-                handed_at = Some(t);
-            }
-        }
-        let t = handed_at.expect("never handed to the tracker");
-        assert!(t < 3.0 + 4.0, "handed at {t} s");
-        assert!(m.counters().unmapped_moving >= 1);
-        // Standing still for 15 s with the same jitter: mapped, never handed.
-        let mut m = builder();
-        for k in 0..300 {
-            let t = k as f64 * 0.05;
-            let (jx, jy) = jitter(k, 0.1);
-            assert_eq!(
-                scan_with_motion(&mut m, &det(t, 10.0 + jx, 5.0 + jy, 1.0)),
-                0
-            );
-        }
-        m.snapshot(&mut snap);
-        assert_eq!(snap.count, 1);
-        assert_eq!(m.counters().unmapped_moving, 0);
-    }
-
-    #[test]
-    fn confirmation_once_and_version_only_on_content_change() {
-        let mut m = builder();
-        let mut snap = MapSnapshot::default();
-        let mut versions = 0;
-        let mut last_v = 0;
-        for k in 0..200 {
-            let t = k as f64 * 0.05;
-            // Alternating ±0.05 m jitter: refinement must not bump the version.
-            let j = if k % 2 == 0 { 0.05 } else { -0.05 };
-            scan(&mut m, &det(t, 10.0 + j, 5.0 - j, 1.0));
-            m.snapshot(&mut snap);
-            if snap.version != last_v {
-                versions += 1;
-                last_v = snap.version;
-            }
-        }
-        assert_eq!(snap.count, 1);
-        assert_eq!(versions, 1);
-        let o = snap.obstacles()[0];
-        assert!(
-            (o.x - 10.0).abs() < 0.1 && (o.y - 5.0).abs() < 0.1 && (o.radius - 1.0).abs() < 1e-9
-        );
-        // Confirmation needed confirm_hits detections spread over confirm_min_age_s.
-        let age = crate::estimator::tests_support::defaults()
-            .controller
-            .estimator
-            .map
-            .confirm_min_age_s;
-        let scans_to_confirm = (age / 0.05).ceil() as u32 + 1;
-        assert!(m.counters().associated >= 200 - scans_to_confirm);
-        // A real shift of 1 m in the detections bumps the version once the average follows.
-        for k in 200..1200 {
-            scan(&mut m, &det(k as f64 * 0.05, 11.0, 5.0, 1.0));
-        }
-        m.snapshot(&mut snap);
-        assert!(snap.version > 1);
-        assert_eq!(snap.count, 1);
-    }
-
-    #[test]
-    fn urgent_confirmation_only_close_ahead_at_speed_and_static() {
-        let urgent = crate::estimator::tests_support::defaults()
-            .controller
-            .estimator
-            .map
-            .urgent_confirm_hits;
-        // Scans until the candidate at `x` enters, with the ego at the origin at `speed`;
-        // `moving` marks every detection's range rate as a mover's.
-        let scans_to_enter = |x: f64, speed: f64, moving: bool| {
-            let mut m = builder();
-            for k in 0..200u32 {
-                let mut g = det(k as f64 * 0.05, x, 0.0, 1.0);
-                g.moving = moving;
-                m.set_ego(0.0, 0.0, speed);
-                scan(&mut m, &g);
-                if !m.is_empty() {
-                    return Some(k + 1);
-                }
-            }
-            None
-        };
-        // 10 m ahead at 15 m/s (reached in 0.7 s): after the urgent hit count.
-        assert_eq!(scans_to_enter(10.0, 15.0, false), Some(urgent));
-        // The same obstacle with the truck standing, or 60 m ahead: the usual confirmation.
-        let usual = scans_to_enter(10.0, 0.0, false).unwrap();
-        assert!(usual > 3 * urgent, "{usual}");
-        assert_eq!(scans_to_enter(60.0, 15.0, false), Some(usual));
-        // Range rates that say it moves: never entered early (it goes to the tracker).
-        assert_eq!(scans_to_enter(10.0, 15.0, true), None);
-    }
-
-    #[test]
-    fn standing_track_enters_once() {
-        let mut m = builder();
-        let cov = Matrix2::identity() * 0.01;
-        m.enter_standing(30.0, 5.0, &cov, 1.0, 60);
-        assert_eq!((m.len(), m.version()), (1, 1));
-        // Again (the same object, re-acquired and handed back): merged, no duplicate.
-        m.enter_standing(30.05, 5.0, &cov, 1.0, 60);
-        assert_eq!((m.len(), m.version()), (1, 1));
-        // Its detections now associate with the entry.
-        assert!(m.gate(&det(10.0, 30.0, 5.0, 1.0)).is_some());
-        // Non-finite input is ignored.
-        m.enter_standing(f64::NAN, 5.0, &cov, 1.0, 60);
-        assert_eq!(m.len(), 1);
-        assert_eq!(m.counters().from_tracker, 2);
-    }
-
-    #[test]
-    fn single_clutter_never_enters() {
-        let mut m = builder();
-        for k in 0..100 {
-            let t = k as f64 * 0.05;
-            scan(&mut m, &det(t, 5.0 + 7.0 * k as f64, -3.0 * k as f64, 0.5));
-        }
-        assert!(m.is_empty());
-        assert_eq!(m.version(), 0);
-        assert!(m.counters().candidates_expired > 0);
-    }
-
-    #[test]
-    fn moving_candidate_goes_to_tracker() {
-        let mut m = builder();
-        let mut handed = 0;
-        let mut fit = CandidateFit::default();
-        for k in 0..40 {
-            let t = k as f64 * 0.05;
-            let mut buf = [CandidateFit::default(); 4];
-            let g = det(t, 20.0 + 3.0 * t, 4.0 * t, 1.0);
-            match m.gate(&g) {
-                Some((i, _)) => m.absorb(i, &g),
-                None => m.add_to_candidates(&g),
-            }
-            let n = m.end_scan(t, &mut buf);
-            if n > 0 {
-                fit = buf[0];
-                handed += n;
-                // From here on the tracker would take the detections.
-                break;
-            }
-        }
-        assert!(m.is_empty());
-        assert_eq!(handed, 1);
-        assert!(
-            (fit.vx - 3.0).abs() < 1e-6 && (fit.vy - 4.0).abs() < 1e-6,
-            "{fit:?}"
-        );
-    }
-
-    #[test]
-    fn full_map_counts_overflow_once_per_obstacle() {
-        let mut m = builder();
-        let mut buf = [CandidateFit::default(); 4];
-        let n = MAX_MAP_OBSTACLES + 6;
-        let mut t = 0.0;
-        // Batches of 20 (the candidate list holds 32), each seen long enough to be confirmed.
-        let age = crate::estimator::tests_support::defaults()
-            .controller
-            .estimator
-            .map
-            .confirm_min_age_s;
-        let reps = ((age / 0.05).ceil() as usize + 2).max(12);
-        for batch in (0..n).collect::<Vec<_>>().chunks(20) {
-            for _ in 0..reps {
-                for &i in batch {
-                    let g = det(t, 10.0 * (i % 10) as f64, 10.0 * (i / 10) as f64, 1.0);
-                    match m.gate(&g) {
-                        Some((k, _)) => m.absorb(k, &g),
-                        None => m.add_to_candidates(&g),
-                    }
-                }
-                m.end_scan(t, &mut buf);
-                t += 0.05;
-            }
-        }
-        let mut snap = MapSnapshot::default();
-        m.snapshot(&mut snap);
-        assert_eq!(snap.count as usize, MAX_MAP_OBSTACLES);
-        assert_eq!(snap.overflow, 6);
-        // More detections of the overflowed ones do not count them again.
-        for _ in 0..12 {
-            for i in MAX_MAP_OBSTACLES..n {
-                let g = det(t, 10.0 * (i % 10) as f64, 10.0 * (i / 10) as f64, 1.0);
-                match m.gate(&g) {
-                    Some((k, _)) => m.absorb(k, &g),
-                    None => m.add_to_candidates(&g),
-                }
-            }
-            m.end_scan(t, &mut buf);
-            t += 0.05;
-        }
-        m.snapshot(&mut snap);
-        assert_eq!(snap.overflow, 6);
-        // Every mapped centre is distinct (no duplicates).
-        let o = snap.obstacles();
-        for a in 0..o.len() {
-            for b in a + 1..o.len() {
-                assert!((o[a].x - o[b].x).hypot(o[a].y - o[b].y) > 5.0);
-            }
-        }
-    }
-}
-
-/// Overlapping and nested obstacles (issue 15): the radar reports each object of the field
-/// in every scan (an object list, one detection per object, ordered nearest first), so two
-/// circles that overlap give two detections per scan with their own centres and radii. The
-/// map must keep what the radar saw covered: the union of the mapped circles contains every
-/// true circle (up to the radar's noise), and no merge shrinks a mapped circle.
 #[cfg(test)]
-mod overlap_tests {
-    use super::*;
-
-    /// Noise of the simulated detections: centre σ per axis, radius σ [m].
-    const CENTRE_STD_M: f64 = 0.1;
-    const RADIUS_STD_M: f64 = 0.1;
-    /// Coverage tolerance: a little more than the noise of an averaged centre and radius.
-    const COVER_TOL_M: f64 = 0.15;
-
-    /// Deterministic Gaussian noise (splitmix64 + Box-Muller).
-    struct Noise(u64);
-    impl Noise {
-        fn uniform(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^= z >> 31;
-            ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-        fn normal(&mut self, std: f64) -> f64 {
-            let (u1, u2) = (self.uniform(), self.uniform());
-            std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        }
-    }
-
-    fn builder() -> MapBuilder {
-        let d = crate::estimator::tests_support::defaults();
-        let e = &d.controller.estimator;
-        MapBuilder::new(
-            &e.map,
-            e.tracker.confirm_hits,
-            e.tracker.moving_speed_min_mps,
-        )
-        .unwrap()
-    }
-
-    fn det(t: f64, x: f64, y: f64, r: f64) -> GlobalDetection {
-        let v = CENTRE_STD_M * CENTRE_STD_M;
-        GlobalDetection {
-            t_s: t,
-            x,
-            y,
-            cov: Matrix2::new(v, 0.0, 0.0, v),
-            cov_sensor: Matrix2::new(v, 0.0, 0.0, v),
-            radius: r,
-            range_rate: 0.0,
-            range_rate_var: 0.01,
-            range_rate_residual: 0.0,
-            moving: false,
-            radar_x: 0.0,
-            radar_y: 0.0,
-            radar_vx: 0.0,
-            radar_vy: 0.0,
-        }
-    }
-
-    /// One radar scan of `truth` (x, y, r) from a radar at the origin, as the estimator feeds
-    /// the map: every object once, nearest point first, each detection associated with a mapped
-    /// obstacle or given to the candidates, then the end of the scan.
-    fn scan(m: &mut MapBuilder, t: f64, truth: &[(f64, f64, f64)], noise: &mut Noise) {
-        let mut dets = [None; 8];
-        for (slot, &(x, y, r)) in dets.iter_mut().zip(truth) {
-            *slot = Some(det(
-                t,
-                x + noise.normal(CENTRE_STD_M),
-                y + noise.normal(CENTRE_STD_M),
-                r + noise.normal(RADIUS_STD_M),
-            ));
-        }
-        let n = truth.len();
-        dets[..n].sort_by(|a, b| {
-            let range = |g: &Option<GlobalDetection>| {
-                let g = g.unwrap();
-                g.x.hypot(g.y) - g.radius
-            };
-            range(a).total_cmp(&range(b))
-        });
-        let mut choice = [None; 8];
-        m.associate(&dets[..n], &mut choice[..n]);
-        for (g, c) in dets[..n].iter().zip(choice) {
-            let g = g.as_ref().unwrap();
-            match c {
-                Some((i, _)) => m.absorb(i, g),
-                None => m.add_to_candidates(g),
-            }
-        }
-        let mut buf = [CandidateFit::default(); 4];
-        m.end_scan(t, &mut buf);
-    }
-
-    /// Largest distance by which a sample point of a true circle (its centre and rings at
-    /// half and full radius) lies outside every mapped circle.
-    fn uncovered(mapped: &[MapObstacle], truth: &[(f64, f64, f64)]) -> f64 {
-        let mut worst: f64 = f64::NEG_INFINITY;
-        for &(x, y, r) in truth {
-            for ring in [0.0, 0.5, 1.0] {
-                for k in 0..36 {
-                    let a = k as f64 * std::f64::consts::TAU / 36.0;
-                    let (px, py) = (x + ring * r * a.cos(), y + ring * r * a.sin());
-                    let out = mapped
-                        .iter()
-                        .map(|o| (px - o.x).hypot(py - o.y) - o.radius)
-                        .fold(f64::INFINITY, f64::min);
-                    worst = worst.max(out);
-                }
-            }
-        }
-        worst
-    }
-
-    /// How far the circle `(x, y, r)` sticks out of the circle `o`: ≤ 0 when it is inside.
-    fn outside(x: f64, y: f64, r: f64, o: (f64, f64, f64)) -> f64 {
-        (x - o.0).hypot(y - o.1) + r - o.2
-    }
-
-    /// Scans `truth` for `duration_s` at 20 Hz. After every scan that merged a candidate, each
-    /// mapped circle (refined and published) must contain its circle from before the scan,
-    /// up to the refinement of one scan. Returns the final snapshot.
-    fn run(truth: &[(f64, f64, f64)], duration_s: f64, seed: u64) -> (MapBuilder, MapSnapshot) {
-        let mut m = builder();
-        let mut noise = Noise(seed);
-        let mut snap = MapSnapshot::default();
-        let mut before = MapSnapshot::default();
-        let mut refined_before = [(0.0, 0.0, 0.0); MAX_MAP_OBSTACLES];
-        let scans = (duration_s / 0.05) as u32;
-        for k in 0..scans {
-            let t = k as f64 * 0.05;
-            let merged = m.counters().merged;
-            m.snapshot(&mut before);
-            for (i, slot) in refined_before.iter_mut().enumerate().take(m.len()) {
-                *slot = m.refined(i).unwrap();
-            }
-            let n_before = m.len();
-            scan(&mut m, t, truth, &mut noise);
-            m.snapshot(&mut snap);
-            if m.counters().merged == merged {
-                continue;
-            }
-            for (i, &(x, y, r)) in refined_before.iter().enumerate().take(n_before) {
-                let now = m.refined(i).unwrap();
-                let out = outside(x, y, r, now);
-                assert!(
-                    out <= 0.05,
-                    "scan {k}: merge shrank refined obstacle {i} from {:?} to {now:?}",
-                    (x, y, r)
-                );
-            }
-            for o in before.obstacles() {
-                let now = snap.obstacles().iter().find(|p| p.id == o.id).unwrap();
-                let out = outside(o.x, o.y, o.radius, (now.x, now.y, now.radius));
-                assert!(
-                    out <= 0.05,
-                    "scan {k}: merge shrank published obstacle {o:?} to {now:?}"
-                );
-            }
-        }
-        (m, snap)
-    }
-
-    fn assert_covered(truth: &[(f64, f64, f64)], seed: u64) {
-        let (m, snap) = run(truth, 10.0, seed);
-        let mapped = snap.obstacles();
-        let worst = uncovered(mapped, truth);
-        assert!(
-            worst <= COVER_TOL_M,
-            "seed {seed}: a true circle sticks {worst:.2} m out of the map\n truth {truth:?}\n \
-             map {mapped:?}\n counters {:?}",
-            m.counters()
-        );
-        // Each true circle has its own entry (the map is faithful: a nested circle is not
-        // folded into its neighbour), and none twice.
-        assert_eq!(mapped.len(), truth.len(), "seed {seed}: map {mapped:?}");
-        for &(x, y, _) in truth {
-            let near = mapped
-                .iter()
-                .filter(|o| (o.x - x).hypot(o.y - y) < 0.5)
-                .count();
-            assert_eq!(near, 1, "seed {seed}: ({x}, {y}) in map {mapped:?}");
-        }
-    }
-
-    #[test]
-    fn small_circle_nested_inside_a_big_one_stays_covered() {
-        for seed in 1..=5 {
-            // Fully inside: centre 2.2 m from the big one's, 1.5 m radius (reaches 3.7 of 6).
-            assert_covered(&[(40.0, 0.0, 6.0), (42.0, -1.0, 1.5)], seed);
-        }
-    }
-
-    #[test]
-    fn small_circle_across_the_edge_of_a_big_one_stays_covered() {
-        for seed in 1..=5 {
-            // Across the edge: 4.2 m from the big centre, radius 3 (1.2 m outside the 6 m one).
-            assert_covered(&[(40.0, 0.0, 6.0), (40.0, -4.2, 3.0)], seed);
-        }
-    }
-
-    #[test]
-    fn two_circles_overlapping_across_each_other_stay_covered() {
-        for seed in 1..=5 {
-            // Similar radii (within the radius gate), centres 2.6 m apart.
-            assert_covered(&[(40.0, 0.0, 3.0), (41.5, -2.1, 2.5)], seed);
-        }
-    }
-
-    #[test]
-    fn a_duplicate_of_the_same_object_is_merged_and_the_merge_covers_both() {
-        // A 2 m circle mapped from (30, 5); then its detections jump 1.6 m (a pose jump; out of
-        // the association gate), so they start a candidate that is never detected in the same
-        // scan as the mapped obstacle: the same object, merged, and the mapped circle grows to
-        // contain both positions.
-        let mut m = builder();
-        let mut noise = Noise(7);
-        let mut t = 0.0;
-        for _ in 0..60 {
-            scan(&mut m, t, &[(30.0, 5.0, 2.0)], &mut noise);
-            t += 0.05;
-        }
-        assert_eq!((m.len(), m.counters().merged), (1, 0));
-        for _ in 0..60 {
-            scan(&mut m, t, &[(31.6, 5.0, 2.0)], &mut noise);
-            t += 0.05;
-        }
-        assert_eq!(m.len(), 1);
-        assert!(m.counters().merged >= 1, "{:?}", m.counters());
-        let mut snap = MapSnapshot::default();
-        m.snapshot(&mut snap);
-        let o = snap.obstacles()[0];
-        for (x, y) in [(30.0, 5.0), (31.6, 5.0)] {
-            let out = outside(x, y, 2.0, (o.x, o.y, o.radius));
-            assert!(
-                out <= COVER_TOL_M,
-                "({x}, {y}) sticks {out:.2} m out of {o:?}"
-            );
-        }
-        // A standing track handed back by the tracker at the first position is the same
-        // object again: merged, not a duplicate, and still covered.
-        m.enter_standing(30.0, 5.0, &(Matrix2::identity() * 0.01), 2.0, 40);
-        assert_eq!(m.len(), 1);
-        m.snapshot(&mut snap);
-        let o = snap.obstacles()[0];
-        assert!(outside(30.0, 5.0, 2.0, (o.x, o.y, o.radius)) <= COVER_TOL_M);
-        // One of a clearly different size beside it is another object.
-        m.enter_standing(31.0, 5.0, &(Matrix2::identity() * 0.01), 0.5, 40);
-        assert_eq!(m.len(), 2);
-    }
-
-    #[test]
-    fn cluster_of_three_stays_covered() {
-        for seed in 1..=5 {
-            assert_covered(
-                &[(50.0, 0.0, 4.0), (53.0, 2.0, 3.0), (52.0, -2.5, 2.5)],
-                seed,
-            );
-        }
-    }
-}
+mod overlap_tests;
