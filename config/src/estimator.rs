@@ -95,6 +95,11 @@ pub struct MapParams {
     pub urgent_time_s: f64,
     /// Detections an urgent candidate needs.
     pub urgent_confirm_hits: u32,
+    /// A moving candidate within the same reach (centre distance under speed ×
+    /// `urgent_time_s`) goes to the tracker after this many detections instead of
+    /// `tracker.confirm_hits`, and its track is confirmed (published) at once: a mover that
+    /// appears beside a driving truck must not wait 0.9 s for the supervisor to see it.
+    pub urgent_track_hits: u32,
 }
 
 /// Moving-obstacle tracking (3.7).
@@ -190,6 +195,12 @@ impl EstimatorParams {
         iss.int_range(
             &f("map.urgent_confirm_hits"),
             m.urgent_confirm_hits as u64,
+            2,
+            1000,
+        );
+        iss.int_range(
+            &f("map.urgent_track_hits"),
+            m.urgent_track_hits as u64,
             2,
             1000,
         );

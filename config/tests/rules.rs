@@ -219,6 +219,7 @@ fn cases() -> Vec<Case> {
         p("controller.estimator.map", "moving_votes = 0", "controller.estimator.map.moving_votes", "0", "a whole number from 1 to 1000"),
         p("controller.estimator.map", "urgent_time_s = -1.0", "controller.estimator.map.urgent_time_s", "-1", "a number from 0 to 60"),
         p("controller.estimator.map", "urgent_confirm_hits = 1", "controller.estimator.map.urgent_confirm_hits", "1", "a whole number from 2 to 1000"),
+        p("controller.estimator.map", "urgent_track_hits = 1", "controller.estimator.map.urgent_track_hits", "1", "a whole number from 2 to 1000"),
         p("controller.estimator.tracker", "confirm_hits = 1", "controller.estimator.tracker.confirm_hits", "1", "a whole number from 2 to 1000"),
         p("controller.estimator.tracker", "standing_to_map_s = 0.0", "controller.estimator.tracker.standing_to_map_s", "0", "a number greater than 0"),
         p("controller.estimator.tracker", "moving_speed_min_mps = 0.0", "controller.estimator.tracker.moving_speed_min_mps", "0", "a number greater than 0"),

@@ -14,7 +14,11 @@
 //!   times out. *Urgent confirmation*: a candidate the truck would reach within
 //!   `urgent_time_s` at its current speed ([`MapBuilder::set_ego`]) enters after
 //!   `urgent_confirm_hits` detections if none of its range rates says it moves (an obstacle
-//!   appearing close ahead cannot wait for the age that resolves a slow mover at 70 m). A candidate that moves is handed to the tracker instead ([`CandidateFit`]);
+//!   appearing close ahead cannot wait for the age that resolves a slow mover at 70 m). A
+//!   candidate that moves is handed to the tracker instead ([`CandidateFit`]), after
+//!   `tracker.confirm_hits` detections, or after `urgent_track_hits` when it is within the same
+//!   urgent reach (its track is then confirmed at once: issue 15, a mover appearing 7 m beside
+//!   a truck at 6 m/s);
 //! - **refinement**: a mapped centre is the running average of its detections weighted by
 //!   their inverse covariance trace, the radius the running average of the reported radii;
 //! - **version**: the published [`MapSnapshot`] keeps each obstacle's values as they were when
@@ -136,6 +140,9 @@ pub struct CandidateFit {
     /// positions with their full covariances and range rates (see [`VelocityLs`]): state
     /// `[X, Y, Ẋ, Ẏ]` at `t_s` and its covariance. `None` when it was not determined.
     pub ls: Option<(Vector4<f64>, Matrix4<f64>)>,
+    /// Handed over early (`urgent_track_hits`): a moving candidate within the truck's urgent
+    /// reach; the tracker confirms its track at once.
+    pub urgent: bool,
 }
 
 /// Information-form (weighted least-squares) constant-velocity fit `θ = [X, Y, Ẋ, Ẏ]` at a
@@ -336,6 +343,7 @@ impl Candidate {
             n: n as u32,
             first_t_s: self.first_t,
             ls: None,
+            urgent: false,
         };
     }
 
@@ -462,6 +470,7 @@ impl Entry {
             n: self.motion_n,
             first_t_s: self.motion_first_t,
             ls: Some((th, p)),
+            urgent: false,
         };
         let (significant, speed) = motion_test(&fit, fit.ls.as_ref());
         (significant && speed > v_static).then_some(fit)
@@ -904,9 +913,24 @@ impl MapBuilder {
         let (significant, speed) = motion_test(&fit, ls.as_ref());
         let rr_moving = c.moving_votes >= self.p.moving_votes;
         let fit_moving = significant && speed > self.moving_speed_min_mps;
-        if (rr_moving || fit_moving) && c.hits >= self.track_confirm_hits {
+        let within_reach = || {
+            let (x, y) = c.info.mean();
+            let reach = self.ego.2 * self.p.urgent_time_s;
+            (x - self.ego.0).powi(2) + (y - self.ego.1).powi(2) < reach * reach
+        };
+        // A mover close to a driving truck goes to the tracker early (and is confirmed there
+        // at once): the supervisor sees it about 0.65 s sooner.
+        let urgent_move = (rr_moving || fit_moving)
+            && c.hits < self.track_confirm_hits
+            && c.hits >= self.p.urgent_track_hits
+            && within_reach();
+        if (rr_moving || fit_moving) && (c.hits >= self.track_confirm_hits || urgent_move) {
             if *handed < to_tracker.len() {
-                to_tracker[*handed] = CandidateFit { ls, ..fit };
+                to_tracker[*handed] = CandidateFit {
+                    ls,
+                    urgent: urgent_move,
+                    ..fit
+                };
                 *handed += 1;
                 self.counters.to_tracker += 1;
                 return false;
@@ -914,11 +938,7 @@ impl MapBuilder {
             return true;
         }
         let looks_moving = rr_moving || (significant && speed > self.p.static_speed_max_mps);
-        let urgent = c.moving_votes == 0 && c.hits >= self.p.urgent_confirm_hits && {
-            let (x, y) = c.info.mean();
-            let reach = self.ego.2 * self.p.urgent_time_s;
-            (x - self.ego.0).powi(2) + (y - self.ego.1).powi(2) < reach * reach
-        };
+        let urgent = c.moving_votes == 0 && c.hits >= self.p.urgent_confirm_hits && within_reach();
         let static_ok = !looks_moving
             && (urgent
                 || (c.hits >= self.p.confirm_hits

@@ -813,7 +813,12 @@ impl Tracker {
         let k = lowest_free_slot(&self.slots, |s| s.slot);
         let s = Slot {
             slot: k,
-            status: TrackStatus::Tentative,
+            // An urgent hand-over (a mover close to the driving truck) is published at once.
+            status: if f.urgent {
+                TrackStatus::Confirmed
+            } else {
+                TrackStatus::Tentative
+            },
             id: self.next_id,
             bank: Bank::from_fit(f),
             t_s: f.t_s,

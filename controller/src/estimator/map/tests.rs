@@ -279,3 +279,35 @@ fn full_map_counts_overflow_once_per_obstacle() {
         }
     }
 }
+
+#[test]
+fn a_mover_close_to_the_driving_truck_goes_to_the_tracker_early() {
+    let d = crate::estimator::tests_support::defaults();
+    let urgent = d.controller.estimator.map.urgent_track_hits;
+    let usual = d.controller.estimator.tracker.confirm_hits;
+    assert!(urgent < usual);
+    // Scans until a candidate at `x` whose range rates say it moves goes to the tracker, with
+    // the ego at the origin at `speed`, and whether it went as urgent.
+    let hand_over = |x: f64, speed: f64| {
+        let mut m = builder();
+        let mut buf = [CandidateFit::default(); 4];
+        for k in 0..200u32 {
+            let mut g = det(k as f64 * 0.05, x, 0.0, 1.0);
+            g.moving = true;
+            m.set_ego(0.0, 0.0, speed);
+            match m.gate(&g) {
+                Some((i, _)) => m.absorb(i, &g),
+                None => m.add_to_candidates(&g),
+            }
+            if m.end_scan(g.t_s, &mut buf) > 0 {
+                return Some((k + 1, buf[0].urgent));
+            }
+        }
+        None
+    };
+    // 7 m beside a truck at 6 m/s (inside 2 s of travel): early, and marked urgent.
+    assert_eq!(hand_over(7.0, 6.0), Some((urgent, true)));
+    // The truck standing, or the mover 40 m away: the usual hit count.
+    assert_eq!(hand_over(7.0, 0.0), Some((usual, false)));
+    assert_eq!(hand_over(40.0, 6.0), Some((usual, false)));
+}

@@ -125,3 +125,27 @@ fn capacity_is_fixed_and_overflow_counted() {
     assert_eq!(out.count, 0, "tentative tracks are not published");
     assert_eq!(out.overflow, 4);
 }
+
+#[test]
+fn an_urgent_hand_over_is_published_at_once() {
+    let d = crate::estimator::tests_support::defaults();
+    let mut out = TrackList::default();
+    for urgent in [false, true] {
+        let mut tr = Tracker::new(&d.controller.estimator.tracker).unwrap();
+        tr.spawn(&CandidateFit {
+            t_s: 0.0,
+            x: 7.0,
+            y: 3.0,
+            vx: 0.0,
+            vy: -2.5,
+            pos_var: 0.05,
+            vel_var: 0.3,
+            radius: 1.5,
+            n: 6,
+            urgent,
+            ..Default::default()
+        });
+        tr.snapshot(0.0, &mut out);
+        assert_eq!(out.count, u32::from(urgent), "urgent {urgent}");
+    }
+}
