@@ -17,10 +17,9 @@
 //! instead of its own (`[controller] moving_obstacle_method`), for the worst case of a method.
 //!
 //! `cargo bench -p benches --bench deadline_report`
+mod common;
+use common::record;
 use controller::tick::{ControllerCore, TickOutput};
-use ipc_types::{PathMsg, PathStatus, SensorFrame};
-use planner::HighLevelPlanner;
-use plant_sim::Plant;
 use std::time::Instant;
 
 const SCENARIOS: [&str; 9] = [
@@ -35,56 +34,6 @@ const SCENARIOS: [&str; 9] = [
     // The load case: 10 static and 3 moving obstacles.
     "busy_road",
 ];
-
-struct Recording {
-    loaded: config::Loaded,
-    frames: Vec<SensorFrame>,
-    /// (tick at which the answer is handed over, answer)
-    answers: Vec<(u64, Box<PathMsg>)>,
-}
-
-fn record(name: &str, method: Option<config::MovingObstacleMethod>) -> Recording {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenarios")
-        .join(format!("{name}.toml"));
-    let mut loaded = config::load_scenario(&path).expect("scenario");
-    loaded.params.planner.time_budget_ms = 1e7; // deterministic, as in lockstep runs
-    if let Some(m) = method {
-        loaded.params.controller.moving_obstacle_method = m;
-    }
-    let mut plant = Plant::new(&loaded.scenario, &loaded.params).expect("plant");
-    let mut core = ControllerCore::new(&loaded, true).expect("controller");
-    let mut planner = HighLevelPlanner::new(&loaded.params, &loaded.scenario.map).expect("planner");
-    let mut frame = SensorFrame::default();
-    let mut out: Box<TickOutput> = Box::default();
-    let mut current: Box<PathMsg> = Box::default();
-    let mut have_current = false;
-    let mut frames = Vec::new();
-    let mut answers = Vec::new();
-    plant.initial_frame(&mut frame);
-    loop {
-        frames.push(frame);
-        core.step(&frame, &mut out);
-        if out.request_ready {
-            let mut ans: Box<PathMsg> = Box::default();
-            planner.handle_request(&out.request, have_current.then_some(&*current), &mut ans);
-            if ans.status == PathStatus::NewPath {
-                *current = *ans;
-                have_current = true;
-            }
-            core.on_path(&ans);
-            answers.push((frame.tick, ans));
-        }
-        if plant.advance(Some(&out.actuation), &mut frame) != ipc_types::Outcome::Running {
-            break;
-        }
-    }
-    Recording {
-        loaded,
-        frames,
-        answers,
-    }
-}
 
 fn pct(v: &mut [u64], q: f64) -> f64 {
     v.sort_unstable();
