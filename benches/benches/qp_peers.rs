@@ -18,7 +18,8 @@
 //!   (solved untimed just before), as the MPC's final solve is on ticks without a method
 //!   selection;
 //! - `clarabel`: clarabel 0.11 with the settings of `tests/tests/mpc_qp_vs_clarabel.rs`
-//!   (verbose off, gap and feasibility tolerances 1e-12, 400 iterations), timed from
+//!   (verbose off, gap and feasibility tolerances 1e-12, 400 iterations; the per-QP table also
+//!   times clarabel at its own default tolerances, 1e-8), timed from
 //!   `DefaultSolver::new` to the end of `solve`: clarabel cannot be warm started nor updated in
 //!   place when the sparsity changes, which it does from tick to tick. The conversion of the
 //!   dense QP to CSC is done once beforehand and not timed.
@@ -158,6 +159,14 @@ fn clarabel_settings() -> DefaultSettings<f64> {
         .expect("clarabel settings")
 }
 
+/// clarabel's own defaults (tolerances 1e-8), verbose off: the peer as a user would run it.
+fn clarabel_default_settings() -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .expect("clarabel settings")
+}
+
 /// Set-up and solve with clarabel; returns the solver (status and solution).
 fn clarabel_solve(c: &ClarabelQp, settings: &DefaultSettings<f64>) -> DefaultSolver<f64> {
     let cones = [NonnegativeConeT(c.b.len())];
@@ -288,6 +297,7 @@ struct Peers {
     qps: Vec<Recorded>,
     cl: Vec<ClarabelQp>,
     settings: DefaultSettings<f64>,
+    default_settings: DefaultSettings<f64>,
 }
 
 fn prepare() -> Peers {
@@ -309,6 +319,7 @@ fn prepare() -> Peers {
         qps,
         cl,
         settings: clarabel_settings(),
+        default_settings: clarabel_default_settings(),
     }
 }
 
@@ -322,12 +333,13 @@ fn report(p: &Peers) {
         .max()
         .unwrap_or(1);
     let mut own = ActiveSetSolver::new(cap_n, cap_m);
-    let (mut t_cold, mut t_warm, mut t_cl) = (vec![], vec![], vec![]);
+    let (mut t_cold, mut t_warm, mut t_cl, mut t_cld) = (vec![], vec![], vec![], vec![]);
     let (mut agree, mut worst_df) = (0usize, 0.0f64);
     let (mut own_optimal, mut cl_solved) = (0usize, 0usize);
     let mut iters = vec![];
     for (r, c) in p.qps.iter().zip(&p.cl) {
-        let (mut best_cold, mut best_warm, mut best_cl) = (u64::MAX, u64::MAX, u64::MAX);
+        let (mut best_cold, mut best_warm, mut best_cl, mut best_cld) =
+            (u64::MAX, u64::MAX, u64::MAX, u64::MAX);
         for _ in 0..REPEATS {
             let t0 = Instant::now();
             black_box(own.solve(black_box(&r.qp), OWN_MAX_ITERATIONS, false));
@@ -339,10 +351,14 @@ fn report(p: &Peers) {
             let t0 = Instant::now();
             black_box(clarabel_solve(black_box(c), &p.settings));
             best_cl = best_cl.min(t0.elapsed().as_nanos() as u64);
+            let t0 = Instant::now();
+            black_box(clarabel_solve(black_box(c), &p.default_settings));
+            best_cld = best_cld.min(t0.elapsed().as_nanos() as u64);
         }
         t_cold.push(best_cold);
         t_warm.push(best_warm);
         t_cl.push(best_cl);
+        t_cld.push(best_cld);
         // Agreement: the own cold answer against clarabel's, objectives evaluated on the QP.
         let res = own.solve(&r.qp, OWN_MAX_ITERATIONS, false);
         iters.push(res.iterations as usize);
@@ -387,7 +403,8 @@ fn report(p: &Peers) {
     println!("  per QP, best of {REPEATS} runs:");
     println!("  own active set, cold: {}", line(&t_cold));
     println!("  own active set, warm: {}", line(&t_warm));
-    println!("  clarabel:             {}", line(&t_cl));
+    println!("  clarabel (1e-12):     {}", line(&t_cl));
+    println!("  clarabel (defaults):  {}", line(&t_cld));
     let ratio = |q: f64| pct_us(&t_cl, q) / pct_us(&t_cold, q);
     let ratio_w = |q: f64| pct_us(&t_cl, q) / pct_us(&t_warm, q);
     let mut per_qp: Vec<u64> = t_cl
@@ -409,6 +426,13 @@ fn report(p: &Peers) {
         ratio_w(0.5),
         ratio_w(0.99),
         total(&t_cl) / total(&t_warm)
+    );
+    let ratio_d = |q: f64| pct_us(&t_cld, q) / pct_us(&t_cold, q);
+    println!(
+        "  ratio clarabel at its default tolerances / own cold: p50 {:.1}, p99 {:.1}, max {:.1}",
+        ratio_d(0.5),
+        ratio_d(0.99),
+        ratio_d(1.0)
     );
 }
 
