@@ -29,12 +29,14 @@
 //! ratio clarabel / own, the sizes and the objective agreement are printed.
 //!
 //! `cargo bench -p benches --bench qp_peers`
+#[path = "common/clarabel_qp.rs"]
+mod clarabel_qp;
 mod common;
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
     SolverStatus,
 };
+use clarabel_qp::{to_clarabel, ClarabelQp};
 use common::record;
 use controller::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use controller::mpc::{LowLevelMpc, MpcInput, MpcOutput};
@@ -79,14 +81,6 @@ struct Recorded {
     qp: DenseQp,
 }
 
-/// A QP in clarabel's form: `min ½zᵀPz + gᵀz, Az + s = b, s ≥ 0`.
-struct ClarabelQp {
-    p: CscMatrix<f64>,
-    g: Vec<f64>,
-    a: CscMatrix<f64>,
-    b: Vec<f64>,
-}
-
 /// `src`'s problem in buffers just large enough for its rows, with the same variable
 /// capacity (so the same row stride as in the MPC's own buffers) and the same row keys.
 fn compact(src: &DenseQp) -> DenseQp {
@@ -109,54 +103,9 @@ fn compact(src: &DenseQp) -> DenseQp {
     qp
 }
 
-/// The conversion of `tests/tests/mpc_qp_vs_clarabel.rs`'s `clarabel()` (copied): `P` as its
-/// upper triangle in CSC, `A` in CSC, one non-negative cone over all rows.
-fn to_clarabel(qp: &DenseQp) -> ClarabelQp {
-    let n = qp.n;
-    let m = qp.m;
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
-    for j in 0..n {
-        for i in 0..=j {
-            let v = qp.h_at(i, j);
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let p = CscMatrix::new(n, n, colptr, rowval, nzval);
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
-    for j in 0..n {
-        for i in 0..m {
-            let v = qp.row(i)[j];
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let a = CscMatrix::new(m, n, colptr, rowval, nzval);
-    ClarabelQp {
-        p,
-        g: qp.g[..n].to_vec(),
-        a,
-        b: qp.b[..m].to_vec(),
-    }
-}
-
 /// The clarabel test's settings.
 fn clarabel_settings() -> DefaultSettings<f64> {
-    DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-12)
-        .tol_gap_rel(1e-12)
-        .tol_feas(1e-12)
-        .tol_ktratio(1e-10)
-        .max_iter(400)
-        .build()
-        .expect("clarabel settings")
+    clarabel_qp::reference_settings()
 }
 
 /// clarabel's own defaults (tolerances 1e-8), verbose off: the peer as a user would run it.

@@ -7,10 +7,10 @@
 // the controller crate, so that clarabel is not even a dev-dependency of the controller).
 #[path = "../../controller/tests/mpc_common/mod.rs"]
 mod mpc_common;
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-};
+// The DenseQp-to-clarabel conversion and the reference settings, shared with the qp_peers bench.
+#[path = "../../benches/benches/common/clarabel_qp.rs"]
+mod clarabel_qp;
+use clarabel::solver::{DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use controller::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use controller::mpc::{LowLevelMpc, MpcInput, MpcOutput};
 use ipc_types::{Actuation, EgoEstimate, MapObstacle, MapSnapshot, Pose, TrackList};
@@ -32,45 +32,11 @@ impl Lcg {
 
 /// Solves `qp` with clarabel: `min ½zᵀHz + gᵀz, Az + s = b, s ≥ 0`.
 fn clarabel(qp: &DenseQp) -> (SolverStatus, Vec<f64>, f64) {
-    let n = qp.n;
     let m = qp.m;
-    // P: upper triangle, CSC.
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
-    for j in 0..n {
-        for i in 0..=j {
-            let v = qp.h_at(i, j);
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let p = CscMatrix::new(n, n, colptr, rowval, nzval);
-    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
-    for j in 0..n {
-        for i in 0..m {
-            let v = qp.row(i)[j];
-            if v != 0.0 {
-                rowval.push(i);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    let a = CscMatrix::new(m, n, colptr, rowval, nzval);
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-12)
-        .tol_gap_rel(1e-12)
-        .tol_feas(1e-12)
-        .tol_ktratio(1e-10)
-        .max_iter(400)
-        .build()
-        .unwrap();
+    let c = clarabel_qp::to_clarabel(qp);
+    let settings = clarabel_qp::reference_settings();
     let cones = [NonnegativeConeT(m)];
-    let mut s =
-        DefaultSolver::new(&p, &qp.g[..n], &a, &qp.b[..m], &cones, settings).expect("clarabel");
+    let mut s = DefaultSolver::new(&c.p, &c.g, &c.a, &c.b, &cones, settings).expect("clarabel");
     s.solve();
     let x = s.solution.x.clone();
     let f = qp.objective(&x);
