@@ -31,6 +31,11 @@ use std::f64::consts::PI;
 /// search's (with 2 the 1.5-cell optimism of [`HybridAStar::h`] blurred a 0.5 m asymmetry
 /// around `one_obstacle`'s obstacle, and the search took the longer side).
 const HK: usize = 1;
+/// The search grid reaches this far past every edge of the map [m] (rounded up to whole
+/// heuristic cells), so a truck standing off the map (pushed or evaded there) still has a node
+/// to start from; the map's bounds still decide which poses are free (with the start's own
+/// slack, see `HighLevelPlanner`). Inside the map the cells are the same as without it.
+pub const GRID_PAD_M: f64 = 20.0;
 
 /// A constant-curvature piece of a path.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -203,6 +208,12 @@ impl Ord for Open {
 /// Reusable hybrid A* workspace over one map.
 pub struct HybridAStar {
     b: Bounds,
+    /// Cells of the grid before the map's lower x and y edges ([`GRID_PAD_M`]; a multiple of
+    /// `HK`).
+    pad: usize,
+    /// Heuristic cells of the map itself (without the pad): the Dijkstra stays on them.
+    hnx0: usize,
+    hny0: usize,
     nx: usize,
     ny: usize,
     stamp: Vec<u32>,
@@ -227,11 +238,18 @@ pub struct HybridAStar {
 impl HybridAStar {
     /// Allocates the grids for `b` at `s.resolution` and `s.heading_bins`.
     pub fn new(b: Bounds, s: &SearchSettings) -> Self {
-        let nx = (((b.x_max - b.x_min) / s.resolution).ceil() as usize).max(1);
-        let ny = (((b.y_max - b.y_min) / s.resolution).ceil() as usize).max(1);
+        let nx0 = (((b.x_max - b.x_min) / s.resolution).ceil() as usize).max(1);
+        let ny0 = (((b.y_max - b.y_min) / s.resolution).ceil() as usize).max(1);
+        let pad = (GRID_PAD_M / (s.resolution * HK as f64)).ceil() as usize * HK;
+        let (hnx0, hny0) = (nx0.div_ceil(HK), ny0.div_ceil(HK));
+        let nx = hnx0 * HK + 2 * pad;
+        let ny = hny0 * HK + 2 * pad;
         let n3 = nx * ny * s.heading_bins;
         Self {
             b,
+            pad,
+            hnx0,
+            hny0,
             nx,
             ny,
             stamp: vec![0; n3],
@@ -249,8 +267,9 @@ impl HybridAStar {
     }
 
     fn cell(&self, x: f64, y: f64, res: f64) -> Option<usize> {
-        let ix = ((x - self.b.x_min) / res).floor();
-        let iy = ((y - self.b.y_min) / res).floor();
+        // The map's own cell index (as without the pad), then shifted by the pad.
+        let ix = ((x - self.b.x_min) / res).floor() + self.pad as f64;
+        let iy = ((y - self.b.y_min) / res).floor() + self.pad as f64;
         if ix < 0.0 || iy < 0.0 || ix as usize >= self.nx || iy as usize >= self.ny {
             return None;
         }
@@ -264,16 +283,19 @@ impl HybridAStar {
     fn build_field(&mut self, obstacles: &[Circle], res: f64, cap: f64) {
         self.dfield.fill(cap as f32);
         let (nx, ny) = (self.nx as isize, self.ny as isize);
+        let pad = self.pad as isize;
         for o in obstacles {
             let reach = o.r + cap;
-            let lo = |c: f64, m: f64| (((c - reach - m) / res - 0.5).floor() as isize).max(0);
+            // Padded indices; centres from the map's own index (ix - pad), as without the pad.
+            let lo =
+                |c: f64, m: f64| ((((c - reach - m) / res - 0.5).floor() as isize) + pad).max(0);
             let hi = |c: f64, m: f64, n: isize| {
-                (((c + reach - m) / res - 0.5).ceil() as isize).min(n - 1)
+                ((((c + reach - m) / res - 0.5).ceil() as isize) + pad).min(n - 1)
             };
             for ix in lo(o.x, self.b.x_min)..=hi(o.x, self.b.x_min, nx) {
-                let dx = self.b.x_min + (ix as f64 + 0.5) * res - o.x;
+                let dx = self.b.x_min + ((ix - pad) as f64 + 0.5) * res - o.x;
                 for iy in lo(o.y, self.b.y_min)..=hi(o.y, self.b.y_min, ny) {
-                    let dy = self.b.y_min + (iy as f64 + 0.5) * res - o.y;
+                    let dy = self.b.y_min + ((iy - pad) as f64 + 0.5) * res - o.y;
                     let d = ((dx * dx + dy * dy).sqrt() - o.r) as f32;
                     let f = &mut self.dfield[ix as usize * self.ny + iy as usize];
                     if d < *f {
@@ -348,8 +370,9 @@ impl HybridAStar {
     /// Grid Dijkstra from the goal around obstacles grown by `margin + rear_overhang`.
     fn hcell(&self, x: f64, y: f64, res: f64) -> Option<usize> {
         let hres = res * HK as f64;
-        let ix = ((x - self.b.x_min) / hres).floor();
-        let iy = ((y - self.b.y_min) / hres).floor();
+        let hpad = (self.pad / HK) as f64;
+        let ix = ((x - self.b.x_min) / hres).floor() + hpad;
+        let iy = ((y - self.b.y_min) / hres).floor() + hpad;
         if ix < 0.0 || iy < 0.0 || ix as usize >= self.hnx || iy as usize >= self.hny {
             return None;
         }
@@ -371,7 +394,11 @@ impl HybridAStar {
         self.hgrid[g] = 0.0;
         self.dij.clear();
         self.dij.push(Open(0.0, g as u32));
-        let (nx, ny) = (self.hnx as isize, self.hny as isize);
+        // The Dijkstra runs on the map's own cells only (padded indices `hpad..hpad + hnx0`): off
+        // the map it would find ways round obstacles that no free pose can take.
+        let hpad = (self.pad / HK) as isize;
+        let (x_lo, x_hi) = (hpad, hpad + self.hnx0 as isize);
+        let (y_lo, y_hi) = (hpad, hpad + self.hny0 as isize);
         while let Some(Open(d, c)) = self.dij.pop() {
             let c = c as usize;
             // Stale entry (the cell was reached more cheaply since). The distances are kept in
@@ -394,14 +421,14 @@ impl HybridAStar {
             ] {
                 let jx = ix + dx;
                 let jy = iy + dy;
-                if jx < 0 || jy < 0 || jx >= nx || jy >= ny {
+                if jx < x_lo || jy < y_lo || jx >= x_hi || jy >= y_hi {
                     continue;
                 }
                 let n = jx as usize * self.hny + jy as usize;
                 let nd = d + w * hres;
                 if nd < self.hgrid[n] {
-                    let cx = self.b.x_min + (jx as f64 + 0.5) * hres;
-                    let cy = self.b.y_min + (jy as f64 + 0.5) * hres;
+                    let cx = self.b.x_min + ((jx - hpad) as f64 + 0.5) * hres;
+                    let cy = self.b.y_min + ((jy - hpad) as f64 + 0.5) * hres;
                     match self.cell(cx, cy, res) {
                         Some(f) if self.dfield[f] >= limit => {}
                         _ => continue,
