@@ -103,11 +103,6 @@ fn compact(src: &DenseQp) -> DenseQp {
     qp
 }
 
-/// The clarabel test's settings.
-fn clarabel_settings() -> DefaultSettings<f64> {
-    clarabel_qp::reference_settings()
-}
-
 /// clarabel's own defaults (tolerances 1e-8), verbose off: the peer as a user would run it.
 fn clarabel_default_settings() -> DefaultSettings<f64> {
     DefaultSettingsBuilder::default()
@@ -267,7 +262,7 @@ fn prepare() -> Peers {
     Peers {
         qps,
         cl,
-        settings: clarabel_settings(),
+        settings: clarabel_qp::reference_settings(),
         default_settings: clarabel_default_settings(),
     }
 }
