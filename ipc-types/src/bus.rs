@@ -22,6 +22,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use std::cell::Cell;
 use std::time::Instant;
 
 /// The topics of the system.
@@ -258,6 +259,8 @@ impl Bus {
             listener,
             service,
             topic,
+            known_pids: Cell::new([0; MAX_KNOWN_PUBLISHERS]),
+            known_len: Cell::new(0),
         })
     }
 }
@@ -342,6 +345,20 @@ pub struct Inbox<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> {
     listener: Option<Listener<S>>,
     service: PubSubFactory<T>,
     topic: Topic,
+    /// Process ids of the publishers seen by the last listing ([`Inbox::live_publishers`]),
+    /// so that the next liveness check can look at them without listing (which allocates).
+    known_pids: Cell<[i32; MAX_KNOWN_PUBLISHERS]>,
+    known_len: Cell<usize>,
+}
+
+/// Publishers whose process ids an [`Inbox`] remembers for its allocation-free liveness check.
+const MAX_KNOWN_PUBLISHERS: usize = 8;
+
+/// True when process `pid` exists (signal 0 delivers nothing; EPERM: it exists, not ours).
+fn process_alive(pid: i32) -> bool {
+    // SAFETY: signal 0 delivers nothing; it only checks that the process exists.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
 }
 
 impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
@@ -412,23 +429,44 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     /// Publishers on the topic whose process is still alive. A process that was killed leaves
     /// its publisher registered until someone cleans up its dead node, which lists every node
     /// of the machine (about 13 000 allocations here); this looks only at the service's
-    /// publishers and their process ids (signal 0), but iceoryx2's listing still allocates a
-    /// little (about 5 allocations), so it is for waits that already failed, not for a loop.
+    /// publishers and their process ids (signal 0). iceoryx2's listing still allocates (2 allocations
+    /// per listing, counted in `bus_alloc.rs`), so the ids it finds are remembered: while the topic has as many
+    /// publishers as remembered ids (the usual case: the same processes since start-up), the
+    /// check looks at those ids alone and allocates nothing. A lockstep wait that runs past a
+    /// second under load (a slow plan) no longer allocates after init; a publisher that came
+    /// or went since the last listing makes it list again.
     pub fn live_publishers(&self) -> usize {
-        let mut n = 0;
+        let n = self.known_len.get();
+        if n > 0 && n == self.publishers() {
+            let pids = self.known_pids.get();
+            return pids[..n].iter().filter(|&&p| process_alive(p)).count();
+        }
+        let mut pids = [0; MAX_KNOWN_PUBLISHERS];
+        let mut known = 0;
+        let mut all_known = true;
+        let mut live = 0;
         self.service.dynamic_config().list_publishers(|d| {
             let alive = match d.node_id.pid::<S>() {
-                // SAFETY: signal 0 delivers nothing; it only checks that the process exists.
                 Ok(pid) => {
-                    let r = unsafe { libc::kill(pid.value(), 0) };
-                    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+                    if known < MAX_KNOWN_PUBLISHERS {
+                        pids[known] = pid.value();
+                        known += 1;
+                    } else {
+                        all_known = false;
+                    }
+                    process_alive(pid.value())
                 }
-                Err(_) => true,
+                Err(_) => {
+                    all_known = false;
+                    true
+                }
             };
-            n += usize::from(alive);
+            live += usize::from(alive);
             CallbackProgression::Continue
         });
-        n
+        self.known_pids.set(pids);
+        self.known_len.set(if all_known { known } else { 0 });
+        live
     }
 
     /// Waits until at least `n` publishers exist on the topic, or `timeout` passes, then polls
@@ -439,6 +477,8 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         wait_for_count(self.topic, "publisher", n, timeout, || self.publishers())?;
         // A sample that is already there stays queued; only the connection is made here.
         let _ = self.subscriber.has_samples();
+        // Remember the publishers' process ids now, inside init (the listing allocates).
+        let _ = self.live_publishers();
         Ok(())
     }
 

@@ -188,3 +188,35 @@ fn connecting_in_init_leaves_no_allocation_on_the_first_send_or_receive() {
         "connected in init"
     );
 }
+
+/// The liveness check of a lockstep wait that ran past its first slice (plant-sim waiting for a
+/// slow plan under load): after the publishers were listed once in init
+/// (`wait_for_publishers`), checking them again allocates nothing while the same publishers
+/// are there. Before, every check listed them (about 5 allocations), and a loaded machine's
+/// `no_path` run reported plant-sim allocations after init now and then.
+#[test]
+fn the_liveness_check_of_a_wait_allocates_nothing_after_init() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = format!("busalive{}", std::process::id());
+    let bus = Bus::new(&run, "alive-test").expect("iceoryx2 node");
+    let act_out = bus
+        .publisher::<Actuation>(Topic::Actuation)
+        .expect("publisher");
+    let act_in = bus
+        .subscriber::<Actuation>(Topic::Actuation)
+        .expect("subscriber");
+    act_in
+        .wait_for_publishers(1, Duration::from_secs(5))
+        .expect("publisher");
+    let mut live = 0;
+    let n = counted(|| {
+        for _ in 0..1_000 {
+            live += act_in.live_publishers();
+        }
+    });
+    assert_eq!(live, 1_000, "the publisher of this process counts as alive");
+    assert_eq!(n, 0, "{n} allocations in 1 000 liveness checks");
+    // A publisher that goes away is noticed (by a new listing).
+    drop(act_out);
+    assert_eq!(act_in.live_publishers(), 0);
+}
