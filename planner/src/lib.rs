@@ -74,6 +74,35 @@ pub const SHORTCUT_RADIUS_FACTOR: f64 = 3.0;
 /// A path from a footprint partly off the map may stay as far off it as the start is for this
 /// long, then keeps the acceptance clearance inside [m].
 pub const OFF_MAP_RELAX_M: f64 = 15.0;
+/// `true` when a path from a start whose footprint is `c_start` [m] (≤ 0) off the map comes
+/// back onto it: along the first [`OFF_MAP_RELAX_M`] of the poses the footprint is never
+/// farther off than the start (5 cm of slack), and after that it keeps `accept` inside.
+fn back_onto_map(
+    fp: &Footprint,
+    poses: impl Iterator<Item = (f64, f64, f64)>,
+    bounds: [f64; 4],
+    c_start: f64,
+    accept: f64,
+) -> bool {
+    let mut run = 0.0;
+    let mut prev: Option<(f64, f64)> = None;
+    for (x, y, psi) in poses {
+        if let Some((px, py)) = prev {
+            run += (x - px).hypot(y - py);
+        }
+        prev = Some((x, y));
+        let need = if run <= OFF_MAP_RELAX_M {
+            c_start - 0.05
+        } else {
+            accept
+        };
+        if fp.box_clearance(x, y, psi, bounds) < need {
+            return false;
+        }
+    }
+    true
+}
+
 /// Candidate stretches checked per pose by the shortcut pass (bounds its time).
 pub const SHORTCUT_TRIES: usize = 16;
 
@@ -706,24 +735,14 @@ impl HighLevelPlanner {
                     &far,
                     step,
                 );
-                let mut run = 0.0;
-                let mut prev: Option<(f64, f64)> = None;
-                for s in &d {
-                    let (x, y, psi) = (s.1[0], s.1[1], s.1[2]);
-                    if let Some((px, py)) = prev {
-                        run += (x - px).hypot(y - py);
-                    }
-                    prev = Some((x, y));
-                    let need = if run <= OFF_MAP_RELAX_M {
-                        c_bnd_start - 0.05
-                    } else {
-                        accept
-                    };
-                    if fp.box_clearance(x, y, psi, bb) < need {
-                        return None;
-                    }
-                }
-                return (c >= accept).then(|| scp::objective(t, &ocp));
+                let back = back_onto_map(
+                    &fp,
+                    d.iter().map(|s| (s.1[0], s.1[1], s.1[2])),
+                    bb,
+                    c_bnd_start,
+                    accept,
+                );
+                return (back && c >= accept).then(|| scp::objective(t, &ocp));
             }
             let c = collision::dense_clearance(
                 &fp,
@@ -752,15 +771,19 @@ impl HighLevelPlanner {
             self.last = Some(traj);
         } else if !self.last_timed.is_empty() {
             // Fallback: the timed search path (checked on the inflated map; check it exactly too).
+            // From a start off the map, by the same rule as the optimised path's: as far off
+            // it as the start for the first OFF_MAP_RELAX_M, inside after that.
             let timed = std::mem::take(&mut self.last_timed);
+            let poses = || timed.iter().map(|s| (s.x, s.y, s.psi));
             let c = collision::dense_clearance(
                 &fp,
-                timed.iter().map(|s| (s.x, s.y, s.psi)),
+                poses(),
                 obstacles,
-                &b,
+                if off_map { &far } else { &b },
                 step,
             );
-            if c >= accept {
+            let back = !off_map || back_onto_map(&fp, poses(), bb, c_bnd_start, accept);
+            if back && c >= accept {
                 rep.source = PathSource::SearchFallback;
                 rep.objective = rep.warm_objective;
                 write_timed(&timed, self.p.path_spacing_m, out);

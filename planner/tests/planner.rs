@@ -950,6 +950,54 @@ fn a_start_partly_off_the_map_gets_a_path_back_into_it() {
 }
 
 #[test]
+fn a_start_wholly_off_the_map_gets_a_path_back_into_it() {
+    // one_obstacle with the whole truck standing past the map's east edge, 10 m north of the
+    // map's middle: facing away from the map (east) its rear end 0.5 m and 3 m past the edge
+    // (footprint 5.6 and 8.1 m off it), and facing north 2 m past it. Before, each got
+    // `no_path` (the optimiser's bound rows cannot be met near such a start, and the search
+    // path it falls back on was checked against the map's bounds from its first pose). The
+    // path may stay as far off the map as the start for its first OFF_MAP_RELAX_M and is
+    // inside after that; facing away it starts by reversing.
+    let l = load("one_obstacle");
+    let fp = l.params.vehicle.footprint();
+    for (past, heading) in [(0.5, 0.0), (3.0, 0.0), (2.0, std::f64::consts::FRAC_PI_2)] {
+        let mut s = l.scenario.clone();
+        s.start.x = s.map.x_max + fp.rear_m + past;
+        s.start.y = 0.5 * (s.map.y_min + s.map.y_max) + 10.0;
+        s.start.heading = heading;
+        s.start.speed = 0.0;
+        let b = [s.map.x_min, s.map.x_max, s.map.y_min, s.map.y_max];
+        let c0 = fp.box_clearance(s.start.x, s.start.y, s.start.heading, b);
+        assert!(c0 < -2.0, "{past} m past, heading {heading}: {c0:.2}");
+        let r = plan_offline(&s, &l.params).unwrap();
+        assert_eq!(
+            r.report.status,
+            PathStatus::NewPath,
+            "no path from a start {c0:.2} m off the map ({past} m past, heading {heading})"
+        );
+        let pts = &r.path.points[..r.path.count as usize];
+        if heading == 0.0 {
+            assert!(pts[1].speed < 0.0, "facing away, the path starts forward");
+        }
+        let mut run = 0.0;
+        for w in pts.windows(2) {
+            run += (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
+            let c = fp.box_clearance(w[1].x, w[1].y, w[1].heading, b);
+            let need = if run <= planner::OFF_MAP_RELAX_M + 1.0 {
+                c0 - 0.1
+            } else {
+                0.0
+            };
+            assert!(
+                c >= need,
+                "{past} m past: {run:.1} m along, {c:.3} m inside the map (at least {need:.3})"
+            );
+        }
+        assert!(run > 40.0, "{past} m past: a path of {run:.1} m");
+    }
+}
+
+#[test]
 fn a_goal_a_mapped_obstacle_comes_within_the_margin_of_still_gets_a_path() {
     // one_obstacle with an extra obstacle 0.6 m beside the goal's footprint: inside the
     // planner's 1 m margin (as a mapped obstacle's estimated radius and centre may put it), not
