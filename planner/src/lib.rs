@@ -103,6 +103,10 @@ fn back_onto_map(
     true
 }
 
+/// A standing truck this close to its goal [m] may approach it along a straight line
+/// ([`HighLevelPlanner::straight_approach`]).
+pub const STRAIGHT_APPROACH_M: f64 = 5.0;
+
 /// Candidate stretches checked per pose by the shortcut pass (bounds its time).
 pub const SHORTCUT_TRIES: usize = 16;
 
@@ -457,6 +461,13 @@ impl HighLevelPlanner {
         // is timed: the first search holds it for a guess from the distance to the goal, and a
         // second one for the timed path's h when the guess was short (or much too long).
         let dist = (goal.x - start.x).hypot(goal.y - start.y);
+        if let Some(seg) = self.straight_approach(start, start_dir, goal, obstacles, &set) {
+            let dense = warm::densify((start.x, start.y, start.heading), &[seg], 0.25);
+            let timed = warm::speed_profile(&dense, start.speed, goal.speed, &lim);
+            let n = intervals.unwrap_or_else(|| self.intervals_for(seg.length));
+            let traj = warm::to_trajectory(&timed, n, self.ocp.wheelbase, self.ocp.delta_max);
+            return Ok((traj, timed));
+        }
         let mut hold = dist / (0.6 * lim.v_forward.max(0.1)) / self.intervals_for(dist) as f64;
         let mut best: Option<(Trajectory, Vec<TimedSample>)> = None;
         for _pass in 0..2 {
@@ -520,6 +531,58 @@ impl HighLevelPlanner {
             hold = 1.05 * h;
         }
         best.ok_or(SearchError::NotFound)
+    }
+
+    /// The last metres of an approach: a standing truck that stopped short of its goal or past
+    /// it, within [`STRAIGHT_APPROACH_M`], in line with it (the goal's heading and its offset
+    /// across the truck's heading within the planner's goal tolerances), drives straight
+    /// forward or back onto it, when that stretch is free on the search's inflated map. The
+    /// search cannot find such a path: its analytic expansion must hit the goal pose exactly,
+    /// and a sideways offset of a few decimetres over a metre or two needs a loop; a truck that
+    /// had stopped 1.2 m past a goal 7 m from the map's edge got `no_path` on every Stuck
+    /// re-plan (report field gen_19501_0136, session 12).
+    fn straight_approach(
+        &self,
+        start: &Pose,
+        start_dir: f64,
+        goal: &Pose,
+        obstacles: &[Circle],
+        set: &SearchSettings,
+    ) -> Option<search::Segment> {
+        let (dx, dy) = (goal.x - start.x, goal.y - start.y);
+        if start.speed.abs() > STANDING_SPEED_MPS || dx.hypot(dy) > STRAIGHT_APPROACH_M {
+            return None;
+        }
+        let (sn, cs) = start.heading.sin_cos();
+        let along = dx * cs + dy * sn;
+        let across = -dx * sn + dy * cs;
+        let dir = if along >= 0.0 { 1.0 } else { -1.0 };
+        if across.abs() > 0.95 * self.p.goal_tolerance_m
+            || wrap_angle(goal.heading - start.heading).abs()
+                > 0.8 * self.p.goal_heading_tolerance_rad
+            || along.abs() < 0.1
+            || start_dir * dir < 0.0
+        {
+            return None;
+        }
+        let steps = (along.abs() / 0.25).ceil() as usize;
+        let free = (0..=steps).all(|k| {
+            let t = along * k as f64 / steps as f64;
+            self.cover.pose_free(
+                start.x + t * cs,
+                start.y + t * sn,
+                start.heading,
+                obstacles,
+                &self.bounds,
+                set.margin,
+                set.bound_margin,
+            )
+        });
+        free.then_some(search::Segment {
+            dir,
+            kappa: 0.0,
+            length: along.abs(),
+        })
     }
 
     /// Plans from `start` to `goal` over `obstacles`, the truck's steering straight (curvature

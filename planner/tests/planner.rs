@@ -1034,3 +1034,47 @@ fn a_goal_a_mapped_obstacle_comes_within_the_margin_of_still_gets_a_path() {
         res.report.min_clearance
     );
 }
+
+#[test]
+fn a_truck_standing_just_past_its_goal_near_the_map_edge_backs_onto_it() {
+    // Report field gen_19501_0136 (scenarios/past_the_goal_near_the_edge.toml) in small: the
+    // goal 7 m from the map's east edge, heading east, and the truck standing 1.16 m past it
+    // and 0.27 m to its side (1.19 m from it, outside the 1 m tolerance). The search's analytic
+    // expansion must hit the goal pose exactly, so 0.27 m sideways over 1.2 m needs a
+    // manoeuvre: in that field, with obstacles beside the goal, it found none (`no_path` on
+    // every Stuck re-plan); in this open corridor (8 m wide) it found an 8.2 s one of 18
+    // points. Now a straight stretch back onto the goal, in about 2 s.
+    let l = load("one_obstacle");
+    let mut s = l.scenario.clone();
+    s.map.x_max = s.goal.x + 7.0;
+    s.map.y_min = s.goal.y - 4.0;
+    s.map.y_max = s.goal.y + 4.0;
+    let mut planner = HighLevelPlanner::new(&l.params, &s.map).unwrap();
+    let goal = pose_of_goal(&s);
+    let start = Pose {
+        x: goal.x + 1.16,
+        y: goal.y - 0.27,
+        ..goal
+    };
+    let mut path = Box::<PathMsg>::default();
+    let rep = planner.plan(&start, &goal, &obstacles(&s), &mut path);
+    assert_eq!(rep.status, PathStatus::NewPath, "{rep:?}");
+    let pts = &path.points[..path.count as usize];
+    assert!(pts.len() >= 2);
+    assert!(
+        pts[1].speed <= 0.0,
+        "the truck faces away from a goal behind it"
+    );
+    let last = pts[pts.len() - 1];
+    let err = (last.x - start.x + 1.16).hypot(last.y - start.y);
+    assert!(
+        err < 0.05,
+        "ends {err:.3} m from the point in line with the goal"
+    );
+    assert!((last.x - goal.x).hypot(last.y - goal.y) < l.params.planner.goal_tolerance_m);
+    assert!(last.t < 3.0, "{:.2} s for 1.16 m", last.t);
+    for p in pts {
+        assert!((p.y - start.y).abs() < 1e-6, "straight: y {:.3}", p.y);
+        assert!(wrap_angle(p.heading - start.heading).abs() < 1e-9);
+    }
+}
