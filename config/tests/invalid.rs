@@ -95,7 +95,7 @@ fn every_shipped_scenario_is_valid() {
     // The 28 shipped scenarios, the 4 known failures and the 3 evasion scenarios (README,
     // "Scenarios and parameters"; known_failures/README.md), each loaded. Exact counts: a file that stops being found, or
     // a new one, changes them (update them when a scenario is added or moved).
-    for (sub, n) in [("", 31), ("known_failures", 4), ("evasion", 3)] {
+    for (sub, n) in [("", 31), ("known_failures", 5), ("evasion", 3)] {
         let files = scenario_files(&dir.join(sub));
         for p in &files {
             config::load_scenario(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
