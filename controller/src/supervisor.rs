@@ -4,7 +4,8 @@
 //!
 //! Every tick it takes the command the controller chose and the trajectory the truck will drive
 //! with it (the MPC's prediction, or, without one, the followed path ahead at the speed the
-//! command gives), samples it every [`SAMPLE_S`] over the braking horizon, and checks the exact
+//! command gives; for a truck off that path by more than [`OFF_PATH_M`] or [`OFF_PATH_RAD`],
+//! or without one, its command held: the curvature demand reached as (2.10)), samples it every [`SAMPLE_S`] over the braking horizon, and checks the exact
 //! footprint rectangle ([`Footprint::circle_clearance`], not the MPC's covering circles) against
 //! everything known:
 //! - the mapped static obstacles,
@@ -79,6 +80,12 @@ pub const EVADE_BOUND_INSIDE_M: f64 = 0.3;
 /// An evasion ends once the truck's stop is clear of every track by this much more than
 /// `moving_margin_m` [m].
 pub const EVADE_RELEASE_BUFFER_M: f64 = 0.5;
+
+/// Without an MPC prediction, a truck farther than this across its followed path is checked
+/// along its command held rather than along the path [m].
+pub const OFF_PATH_M: f64 = 1.0;
+/// … or with its heading this far from the path's [rad].
+pub const OFF_PATH_RAD: f64 = 0.35;
 
 /// One checked sample: pose, time and arc length along the trajectory.
 #[derive(Debug, Clone, Copy, Default)]
@@ -432,7 +439,12 @@ impl Supervisor {
         }
         // No prediction: along the followed path ahead (the baseline follows it), at the speed
         // the command gives (towards vRef at the powertrain's rate, or braking), up to the end
-        // of the current segment (a cusp or the goal, where the truck stops).
+        // of the current segment (a cusp or the goal, where the truck stops). A truck off that
+        // path (more than [`OFF_PATH_M`] across it or [`OFF_PATH_RAD`] from its heading) or
+        // without one drives the command it has: its curvature demand held, reached as
+        // (2.10) from the curvature now (a pure-pursuit truck 4.4 m off its path after a goal
+        // overshoot swept into an obstacle the path kept clear of; report field
+        // gen_20001_0402 of session 13, pure pursuit, 0 interventions).
         let mut v = inp.speed.abs();
         let vref = cmd.vref_mps.abs();
         let brake = cmd.brake_demand_mps2.max(0.0);
@@ -444,11 +456,34 @@ impl Supervisor {
         } else {
             (0, 0)
         };
+        let follow = usable && {
+            let q = path.point(i);
+            let (sn, cs) = q.heading.sin_cos();
+            let across = -(inp.x - q.x) * sn + (inp.y - q.y) * cs;
+            across.abs() <= OFF_PATH_M
+                && ipc_types::geometry::wrap_angle(inp.heading - q.heading).abs() <= OFF_PATH_RAD
+        };
+        let dir = if cmd.vref_mps < 0.0 || (cmd.vref_mps == 0.0 && inp.speed < 0.0) {
+            -1.0
+        } else {
+            1.0
+        };
+        let mut held = EvadePose {
+            x: inp.x,
+            y: inp.y,
+            psi: inp.heading,
+            c: if inp.curvature.is_finite() {
+                inp.curvature
+            } else {
+                0.0
+            },
+        };
         let s0 = if usable { path.s[i] } else { 0.0 };
         let mut s = 0.0;
+        let mut s_prev = 0.0;
         for k in 0..n {
             let t = k as f64 * SAMPLE_S;
-            let (x, y, heading) = if usable {
+            let (x, y, heading) = if follow {
                 while i < end && path.s[i + 1] - s0 <= s {
                     i += 1;
                 }
@@ -468,11 +503,13 @@ impl Supervisor {
                     )
                 }
             } else {
-                // No path either: straight on along the heading.
-                let (sn, cs) = inp.heading.sin_cos();
-                let d = s * inp.speed.signum();
-                (inp.x + d * cs, inp.y + d * sn, inp.heading)
+                if k > 0 {
+                    let kappa = cmd.curvature_demand_1pm;
+                    self.advance_evasion(&mut held, dir, kappa, s - s_prev, SAMPLE_S, t);
+                }
+                (held.x, held.y, held.psi)
             };
+            s_prev = s;
             self.samples[k] = Sample::new(t, s, x, y, heading);
             let a = if brake > 0.0 || vref < v {
                 -(brake.max(0.5))

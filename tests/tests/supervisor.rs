@@ -374,6 +374,54 @@ fn a_path_that_grazes_an_obstacle_triggers_it_and_one_with_room_does_not() {
     assert_eq!(path_verdict(1.0), SupervisorReason::None);
 }
 
+/// The verdict with no prediction for a truck at 5 m/s beside a straight path along y = 0,
+/// `y0` m to its left, heading along it, its command straight on (curvature 0), and one
+/// obstacle 14 m ahead at y = 4.4 m (as in [`path_verdict`]): in the truck's way at y0 = 4.4, with 1.6 m of room
+/// from the path.
+fn off_path_verdict(y0: f64) -> SupervisorReason {
+    let p = params();
+    let map = tests::map_of(&[(14.0, 4.4, 1.5)]);
+    let mut msg: Box<PathMsg> = Box::default();
+    let start = Pose {
+        x: 0.0,
+        y: 0.0,
+        heading: 0.0,
+        speed: 5.0,
+    };
+    let goal = Pose { x: 80.0, ..start };
+    straight_path(&start, &goal, 5.0, 0.5, &mut msg);
+    let mut path = TrackedPath::default();
+    path.install(&msg);
+    let mut sup = Supervisor::new(&p);
+    let mut cmd = Actuation {
+        vref_mps: 5.0,
+        ..Default::default()
+    };
+    let inp = SupervisorInput {
+        x: 0.0,
+        y: y0,
+        heading: 0.0,
+        speed: 5.0,
+        curvature: 0.0,
+        prediction: &[],
+        mpc_step_s: 0.1,
+        path: &path,
+        map: &map,
+        tracks: &TrackList::default(),
+    };
+    sup.step(&inp, |_| {}, &mut cmd)
+}
+
+#[test]
+fn a_truck_off_its_path_is_checked_along_its_own_command() {
+    // Pure pursuit's gen_20001_0402 (session 13): 4.4 m off its path, the truck swept into an
+    // obstacle the path kept clear of; the check along the path saw nothing.
+    assert_eq!(off_path_verdict(4.4), SupervisorReason::Static);
+    assert_eq!(off_path_verdict(0.0), SupervisorReason::None);
+    // Within OFF_PATH_M of the path, the path is checked as before (no hit along it).
+    assert_eq!(off_path_verdict(0.9), SupervisorReason::None);
+}
+
 #[test]
 fn unconfirmed_candidates_count_as_obstacles() {
     let p = params();
