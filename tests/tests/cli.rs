@@ -124,6 +124,7 @@ fn every_truck_sim_command_has_generated_help_and_exits_2_on_bad_arguments() {
             "truck-sim generate [OPTIONS] --count <N> --seed <S> <OUTDIR>",
         ),
         ("campaign", "truck-sim campaign [OPTIONS] [DIR]"),
+        ("replay", "truck-sim replay [OPTIONS] <DIR>"),
     ] {
         assert_help("truck-sim", &[cmd], usage);
         assert_usage_error("truck-sim", &[cmd, s, "--no-such-option"], UNKNOWN);
@@ -134,7 +135,7 @@ fn every_truck_sim_command_has_generated_help_and_exits_2_on_bad_arguments() {
         "truck-sim campaign merge --out <OUT> <OUT1>...",
     );
     assert_usage_error("truck-sim", &["runn", s], "unrecognized subcommand 'runn'");
-    for cmd in ["run", "plan", "check"] {
+    for cmd in ["run", "plan", "check", "replay"] {
         assert_usage_error("truck-sim", &[cmd], MISSING);
     }
     assert_usage_error(

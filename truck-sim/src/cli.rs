@@ -1,5 +1,5 @@
 //! The command line of `truck-sim`: one clap parser with a subcommand each for `run`, `plan`,
-//! `check`, `generate` and `campaign` (with `campaign merge`), their options, the generated
+//! `check`, `generate`, `campaign` (with `campaign merge`) and `replay`, their options, the generated
 //! `--help` and the exit codes it documents. Checks that span several options (`--generate`
 //! with `--seed`, `--shard K/N`, ...) stay with the commands; they exit 2 like the parser.
 
@@ -17,9 +17,9 @@ use std::path::PathBuf;
     after_help = "\
 Exit codes (each command's --help gives its own):
   0  done: a run or campaign completed (whatever its outcomes), a path found, a scenario
-     valid, every field written
+     valid, every field written, a run replayed
   1  a run or campaign aborted, no collision-free path, an invalid scenario (check), a
-     field not written
+     field or a replayed file not written
   2  bad arguments, or a run that could not start"
 )]
 pub struct Cli {
@@ -35,9 +35,10 @@ pub enum Command {
     ///
     /// Launches plant-sim, controller and planner as three OS processes (lockstep by default:
     /// deterministic, faster than real time), runs the scenario to its end, prints a summary
-    /// and writes DIR/report.json, DIR/trajectory.svg, DIR/log/*.bin (every message, postcard,
-    /// length-prefixed), DIR/can.log (candump format: every CAN frame sent) and each
-    /// process's stderr in DIR/*.stderr.log.
+    /// and writes DIR/report.json, DIR/trajectory.svg, DIR/run.mcap (every topic, for
+    /// Foxglove and PlotJuggler), DIR/log/*.bin (every message, postcard, length-prefixed),
+    /// DIR/wall/*.bin (the wall-clock timings), DIR/can.log (candump format: every CAN frame
+    /// sent), DIR/scenario.toml (a copy) and each process's stderr in DIR/*.stderr.log.
     #[command(
         verbatim_doc_comment,
         after_help = "\
@@ -106,6 +107,34 @@ Exit codes:
   2  bad usage, DIR unreadable or without scenarios, or OUT not creatable"
     )]
     Campaign(CampaignArgs),
+    /// Rebuilds run.mcap of a past run from its logs
+    ///
+    /// Reads DIR/log/*.bin, DIR/wall/*.bin and DIR/can.log of a finished run and writes
+    /// DIR/run.mcap anew, as `run` writes it; the scenario is
+    /// DIR/scenario.toml (kept by `run`) unless --scenario names it (runs recorded before it
+    /// was kept), with the seed and controller of DIR/report.json. A run without wall/ (recorded
+    /// before the timings were kept) gets empty timing channels.
+    #[command(
+        verbatim_doc_comment,
+        after_help = "\
+Exit codes:
+  0  run.mcap was written
+  1  it could not be written (a log unreadable or truncated, DIR not writable)
+  2  bad arguments: DIR is not a run directory (no log/), or the scenario is missing or
+     invalid"
+    )]
+    Replay(ReplayArgs),
+}
+
+/// `truck-sim replay`.
+#[derive(Args)]
+pub struct ReplayArgs {
+    /// The run directory (holds log/)
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+    /// The run's scenario [default: DIR/scenario.toml]
+    #[arg(long, value_name = "SCENARIO.toml")]
+    pub scenario: Option<PathBuf>,
 }
 
 /// Where the plant takes its commands from (`run --actuation`).

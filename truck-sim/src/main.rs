@@ -17,6 +17,9 @@ mod campaign;
 mod cli;
 mod eval;
 mod generate;
+mod mcap_out;
+mod replay;
+mod runlog;
 
 use clap::{CommandFactory, Parser};
 use cli::{ActuationFrom, CheckArgs, PlanArgs, RunArgs};
@@ -40,6 +43,7 @@ fn main() {
         cli::Command::Plan(a) => plan(&a),
         cli::Command::Generate(a) => generate::command(&a),
         cli::Command::Campaign(a) => campaign::command(&a),
+        cli::Command::Replay(a) => replay::command(&a),
     };
     std::process::exit(code);
 }
@@ -215,6 +219,10 @@ struct Recorder {
     plan_timing: Inbox<PlannerTiming>,
     plant_timing: Inbox<PlantTiming>,
     logs: [TopicLog; 6],
+    /// The wall-clock timings (`wall/`): controller, planner, plant-sim.
+    wall_logs: [TopicLog; 3],
+    /// Realtime: the wall-clock receipt time of every message (`wall/receipt_ns.bin`).
+    receipts: Option<BufWriter<File>>,
     rec: RunRecord,
     can: CanOutput,
     can_bus: Option<Outbox<CanBusFrame>>,
@@ -229,10 +237,21 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn new(bus: &Bus, dir: &Path, can: CanOutput) -> Result<Self, String> {
+    fn new(bus: &Bus, run_dir: &Path, can: CanOutput, realtime: bool) -> Result<Self, String> {
         let e = |e: ipc_types::bus::BusError| e.to_string();
-        let io = |e: std::io::Error| format!("cannot write logs in {}: {e}", dir.display());
+        let dir = &run_dir.join("log");
+        let wall = &run_dir.join(runlog::WALL_DIR);
+        let io = |e: std::io::Error| format!("cannot write logs in {}: {e}", run_dir.display());
         std::fs::create_dir_all(dir).map_err(io)?;
+        std::fs::create_dir_all(wall).map_err(io)?;
+        // A realtime run's receipt times; a lockstep run leaves none (its log time is sim time).
+        let receipt_path = wall.join(runlog::RECEIPT_FILE);
+        let receipts = if realtime {
+            Some(BufWriter::new(File::create(&receipt_path).map_err(io)?))
+        } else {
+            let _ = std::fs::remove_file(&receipt_path);
+            None
+        };
         Ok(Self {
             sensors: bus.subscriber(Topic::Sensors).map_err(e)?,
             actuation: bus.subscriber(Topic::Actuation).map_err(e)?,
@@ -251,6 +270,12 @@ impl Recorder {
                 TopicLog::create(dir, Topic::ControllerState).map_err(io)?,
                 TopicLog::create(dir, Topic::Truth).map_err(io)?,
             ],
+            wall_logs: [
+                TopicLog::create(wall, Topic::ControllerTiming).map_err(io)?,
+                TopicLog::create(wall, Topic::PlannerTiming).map_err(io)?,
+                TopicLog::create(wall, Topic::PlantTiming).map_err(io)?,
+            ],
+            receipts,
             rec: RunRecord::default(),
             can_bus: if can.has_socket() {
                 None
@@ -275,10 +300,12 @@ impl Recorder {
         let mut n = 0;
         while self.sensors.recv_into(&mut self.frame).map_err(gone)? {
             self.logs[0].write(&*self.frame).map_err(io)?;
+            self.receipt(Topic::Sensors).map_err(io)?;
             n += 1;
         }
         while let Some(a) = self.actuation.try_recv().map_err(gone)? {
             self.logs[1].write(&a).map_err(io)?;
+            self.receipt(Topic::Actuation).map_err(io)?;
             self.rec.actuations += 1;
             self.rec.max_brake_demand = self.rec.max_brake_demand.max(a.brake_demand_mps2);
             // The CAN sender: encode, SocketCAN when there is an interface, candump log,
@@ -306,21 +333,25 @@ impl Recorder {
         }
         while self.requests.recv_into(&mut self.request).map_err(gone)? {
             self.logs[2].write(&*self.request).map_err(io)?;
+            self.receipt(Topic::PlanRequest).map_err(io)?;
             self.rec.on_request(&self.request);
             n += 1;
         }
         while self.paths.recv_into(&mut self.path).map_err(gone)? {
             self.logs[3].write(&*self.path).map_err(io)?;
+            self.receipt(Topic::Path).map_err(io)?;
             self.rec.on_path(&self.path);
             n += 1;
         }
         while self.states.recv_into(&mut self.state).map_err(gone)? {
             self.logs[4].write(&*self.state).map_err(io)?;
+            self.receipt(Topic::ControllerState).map_err(io)?;
             self.rec.on_state(&self.state);
             n += 1;
         }
         while self.truth.recv_into(&mut self.truth_msg).map_err(gone)? {
             self.logs[5].write(&*self.truth_msg).map_err(io)?;
+            self.receipt(Topic::Truth).map_err(io)?;
             self.rec.on_truth(&self.truth_msg);
             if self.truth_msg.outcome != Outcome::Running {
                 self.finished = true;
@@ -328,23 +359,46 @@ impl Recorder {
             n += 1;
         }
         while let Some(t) = self.ctl_timing.try_recv().map_err(gone)? {
+            self.wall_logs[0].write(&t).map_err(io)?;
+            self.receipt(Topic::ControllerTiming).map_err(io)?;
             self.rec.on_timing(&t);
             n += 1;
         }
         while let Some(t) = self.plan_timing.try_recv().map_err(gone)? {
+            self.wall_logs[1].write(&t).map_err(io)?;
+            self.receipt(Topic::PlannerTiming).map_err(io)?;
             self.rec.on_planner_timing(&t);
             n += 1;
         }
         while let Some(t) = self.plant_timing.try_recv().map_err(gone)? {
+            self.wall_logs[2].write(&t).map_err(io)?;
+            self.receipt(Topic::PlantTiming).map_err(io)?;
             self.rec.on_plant_timing(&t);
             n += 1;
         }
         Ok(n)
     }
 
+    /// Realtime: notes the wall-clock time the message of `topic` was taken (the log time of
+    /// `run.mcap`).
+    fn receipt(&mut self, topic: Topic) -> std::io::Result<()> {
+        if let Some(w) = &mut self.receipts {
+            let ns = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos() as u64)
+                .unwrap_or(0);
+            w.write_all(&[runlog::receipt_index(topic)])?;
+            w.write_all(&ns.to_le_bytes())?;
+        }
+        Ok(())
+    }
+
     fn flush(&mut self) {
-        for l in &mut self.logs {
+        for l in self.logs.iter_mut().chain(self.wall_logs.iter_mut()) {
             l.flush();
+        }
+        if let Some(w) = &mut self.receipts {
+            let _ = w.flush();
         }
     }
 }
@@ -480,6 +534,18 @@ fn run(args: &RunArgs) -> i32 {
     if let Err(e) = std::fs::create_dir_all(&log_dir) {
         die(&format!("cannot create {}: {e}", log_dir.display()));
     }
+    // The scenario beside its logs, for `truck-sim replay` (overrides of the command line are
+    // in report.json).
+    let kept = dir.join("scenario.toml");
+    let same = |a: &Path, b: &Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y);
+    if !same(path, &kept) {
+        if let Err(e) = std::fs::copy(path, &kept) {
+            die(&format!(
+                "cannot copy the scenario into {}: {e}",
+                dir.display()
+            ));
+        }
+    }
     let run_id = format!(
         "{}-{}",
         std::process::id(),
@@ -489,7 +555,7 @@ fn run(args: &RunArgs) -> i32 {
     let bus = Bus::new(&run_id, "truck-sim").unwrap_or_else(|e| die(&e.to_string()));
     let can = CanOutput::new(iface.as_deref(), Some(&dir.join("can.log")))
         .unwrap_or_else(|e| die(&format!("CAN output: {e}")));
-    let mut recorder = Recorder::new(&bus, &log_dir, can).unwrap_or_else(|e| die(&e));
+    let mut recorder = Recorder::new(&bus, &dir, can, realtime).unwrap_or_else(|e| die(&e));
 
     let mut procs = Vec::new();
     for name in ["planner", "controller", "plant-sim"] {
@@ -615,13 +681,17 @@ fn run(args: &RunArgs) -> i32 {
         "trajectory.svg",
         &eval::trajectory_svg(&loaded, &recorder.rec),
     );
+    // run.mcap from the logs just written, as `truck-sim replay` does; the controller's loop
+    // has ended, so none of it is on the hot path.
+    let views = replay::write_views(&dir, &loaded);
     // A closed pipe (| head) must not turn a finished run into a panic.
     let mut stdout = std::io::stdout();
     let _ = write!(stdout, "{}", eval::summary(&report));
     let _ = writeln!(
         stdout,
-        "  wrote {}/report.json, trajectory.svg, can.log, log/",
-        dir.display()
+        "  wrote {}/report.json, trajectory.svg, {}can.log, log/, wall/",
+        dir.display(),
+        views
     );
     if abort.is_some() {
         1

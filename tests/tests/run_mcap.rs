@@ -1,0 +1,304 @@
+//! `run.mcap` and `truck-sim replay` (issue 18) on real runs of the three
+//! processes: `run.mcap` read back with the `mcap` crate holds every channel, each logged topic
+//! with as many messages as its postcard log and their times (sim time in lockstep, the
+//! recorder's wall-clock receipt in realtime), the derived Foxglove channels with the counts
+//! their sources imply; a replay of the run directory writes the same file byte for byte.
+use ipc_types::{
+    Actuation, ControllerState, ControllerTiming, PathMsg, PathStatus, PlanRequest, PlannerTiming,
+    PlantTiming, SensorFrame, Truth,
+};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Duration;
+use tests::*;
+
+/// Every channel of `run.mcap` and its schema: the test fails on one more or one fewer, so a
+/// new channel cannot go unchecked.
+const CHANNELS: [(&str, &str); 17] = [
+    ("/sensors", "truck.SensorFrame"),
+    ("/gps", "foxglove.LocationFix"),
+    ("/actuation", "truck.Actuation"),
+    ("/plan_request", "truck.PlanRequest"),
+    ("/path", "truck.Path"),
+    ("/controller_state", "truck.ControllerState"),
+    ("/truth", "truck.Truth"),
+    ("/can", "truck.CanFrame"),
+    ("/controller_timing", "truck.ControllerTiming"),
+    ("/planner_timing", "truck.PlannerTiming"),
+    ("/plant_timing", "truck.PlantTiming"),
+    ("/tf", "foxglove.FrameTransform"),
+    ("/scene/static", "foxglove.SceneUpdate"),
+    ("/scene/map", "foxglove.SceneUpdate"),
+    ("/scene/tracks", "foxglove.SceneUpdate"),
+    ("/scene/world", "foxglove.SceneUpdate"),
+    ("/scene/path", "foxglove.SceneUpdate"),
+];
+
+/// One message of the file.
+struct Msg {
+    log_time: u64,
+    publish_time: u64,
+    sequence: u32,
+    json: serde_json::Value,
+}
+
+/// The messages of `run.mcap` by topic, in file order, after checking that the summary's
+/// channels, schemas and statistics agree with them.
+fn read_mcap(dir: &Path) -> BTreeMap<String, Vec<Msg>> {
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
+    let mut by_topic: BTreeMap<String, Vec<Msg>> = BTreeMap::new();
+    let mut ids: BTreeMap<String, u16> = BTreeMap::new();
+    let mut last_log = 0;
+    for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let m = m.expect("a readable message");
+        assert_eq!(m.channel.message_encoding, "json", "{}", m.channel.topic);
+        let schema = m.channel.schema.as_ref().expect("a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        let s: serde_json::Value = serde_json::from_slice(&schema.data).expect("schema JSON");
+        assert_eq!(s["title"], schema.name.as_str());
+        assert!(
+            m.log_time >= last_log,
+            "{}: out of log-time order",
+            m.channel.topic
+        );
+        last_log = m.log_time;
+        ids.insert(m.channel.topic.clone(), m.channel.id);
+        let json = serde_json::from_slice(&m.data)
+            .unwrap_or_else(|e| panic!("{}: not JSON: {e}", m.channel.topic));
+        by_topic
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push(Msg {
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+                sequence: m.sequence,
+                json,
+            });
+    }
+    let summary = mcap::Summary::read(&bytes)
+        .expect("a summary")
+        .expect("a summary section");
+    let mut topics: Vec<(String, String)> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let schema = c.schema.as_ref().expect("a schema");
+            (c.topic.clone(), schema.name.clone())
+        })
+        .collect();
+    topics.sort();
+    let mut want: Vec<(String, String)> = CHANNELS
+        .iter()
+        .map(|(t, s)| (t.to_string(), s.to_string()))
+        .collect();
+    want.sort();
+    assert_eq!(topics, want, "the channels of run.mcap");
+    let stats = summary.stats.expect("statistics");
+    for (topic, id) in &ids {
+        assert_eq!(
+            stats.channel_message_counts[id],
+            by_topic[topic].len() as u64,
+            "{topic}: statistics"
+        );
+        for (i, m) in by_topic[topic].iter().enumerate() {
+            assert_eq!(m.sequence, i as u32, "{topic}: sequence");
+        }
+    }
+    assert_eq!(
+        stats.message_count,
+        by_topic.values().map(|v| v.len() as u64).sum::<u64>()
+    );
+    let meta = summary.metadata_indexes.len();
+    assert_eq!(
+        meta, 1,
+        "one metadata record (the run's scenario, seed, clock)"
+    );
+    by_topic
+}
+
+/// The logged messages' sim times [ns].
+fn sim_times<T: serde::de::DeserializeOwned>(path: &Path, t: impl Fn(&T) -> u64) -> Vec<u64> {
+    read_log::<T>(path).iter().map(t).collect()
+}
+
+/// Checks one logged topic's channel against its postcard log: the same number of messages,
+/// publish time the message's sim time, log time the sim time (lockstep) or increasing wall
+/// clock (realtime), and `t_s` the sim time in seconds.
+fn check_logged(by: &BTreeMap<String, Vec<Msg>>, topic: &str, sims: &[u64], realtime: bool) {
+    let ms = by.get(topic).map(Vec::as_slice).unwrap_or_default();
+    assert_eq!(ms.len(), sims.len(), "{topic}: messages against its log");
+    for (m, &sim) in ms.iter().zip(sims) {
+        assert_eq!(m.publish_time, sim, "{topic}: publish time");
+        if realtime {
+            // After 2020-01-01: a wall clock, not the sim time.
+            assert!(
+                m.log_time > 1_577_836_800_000_000_000,
+                "{topic}: {}",
+                m.log_time
+            );
+        } else {
+            assert_eq!(m.log_time, sim, "{topic}: log time");
+        }
+        let t_s = m.json["t_s"].as_f64().expect("t_s");
+        assert!((t_s - sim as f64 * 1e-9).abs() < 1e-9, "{topic}: t_s {t_s}");
+    }
+}
+
+/// A JSON number equals the logged value (to the last bits a decimal round trip may lose).
+fn same(j: &serde_json::Value, v: f64) {
+    let x = j.as_f64().unwrap_or_else(|| panic!("{j} is not a number"));
+    assert!((x - v).abs() <= 1e-12 * v.abs().max(1.0), "{x} against {v}");
+}
+
+/// Checks `run.mcap` of the run in `dir` against its logs.
+fn check_run(dir: &Path, realtime: bool) {
+    let by = read_mcap(dir);
+    let log = |n: &str| dir.join("log").join(format!("{n}.bin"));
+    let wall = |n: &str| dir.join("wall").join(format!("{n}.bin"));
+
+    let sensors: Vec<SensorFrame> = read_log(&log("sensors"));
+    let sims: Vec<u64> = sensors.iter().map(|f| f.header.sim_time_ns).collect();
+    check_logged(&by, "/sensors", &sims, realtime);
+    let acts: Vec<Actuation> = read_log(&log("actuation"));
+    let sims: Vec<u64> = acts.iter().map(|a| a.header.sim_time_ns).collect();
+    check_logged(&by, "/actuation", &sims, realtime);
+    for (a, m) in acts.iter().zip(&by["/actuation"]) {
+        same(&m.json["vref_mps"], a.vref_mps);
+        same(&m.json["brake_demand_mps2"], a.brake_demand_mps2);
+        same(&m.json["curvature_demand_1pm"], a.curvature_demand_1pm);
+    }
+    let paths: Vec<PathMsg> = read_log(&log("path"));
+    let sims: Vec<u64> = paths.iter().map(|p| p.header.sim_time_ns).collect();
+    check_logged(&by, "/path", &sims, realtime);
+    let states: Vec<ControllerState> = read_log(&log("controller_state"));
+    let sims: Vec<u64> = states.iter().map(|s| s.header.sim_time_ns).collect();
+    check_logged(&by, "/controller_state", &sims, realtime);
+    let truths: Vec<Truth> = read_log(&log("truth"));
+    let sims: Vec<u64> = truths.iter().map(|t| t.header.sim_time_ns).collect();
+    check_logged(&by, "/truth", &sims, realtime);
+    for (t, m) in truths.iter().zip(&by["/truth"]) {
+        same(&m.json["x"], t.truck.x);
+        same(&m.json["v_mps"], t.truck.v);
+    }
+    let req = sim_times(&log("plan_request"), |r: &PlanRequest| r.header.sim_time_ns);
+    check_logged(&by, "/plan_request", &req, realtime);
+    let ct = sim_times(&wall("controller_timing"), |t: &ControllerTiming| {
+        t.header.sim_time_ns
+    });
+    assert_eq!(ct.len(), acts.len(), "a timing message per tick");
+    check_logged(&by, "/controller_timing", &ct, realtime);
+    let pt = sim_times(&wall("planner_timing"), |t: &PlannerTiming| {
+        t.header.sim_time_ns
+    });
+    check_logged(&by, "/planner_timing", &pt, realtime);
+    let plt = sim_times(&wall("plant_timing"), |t: &PlantTiming| {
+        t.header.sim_time_ns
+    });
+    check_logged(&by, "/plant_timing", &plt, realtime);
+
+    // The channels derived from the logs.
+    let n = |t: &str| by.get(t).map_or(0, Vec::len);
+    let gps = sensors.iter().filter(|f| f.gps.valid).count();
+    assert!(gps > 0);
+    assert_eq!(n("/gps"), gps);
+    let can_lines = std::fs::read_to_string(dir.join("can.log"))
+        .expect("can.log")
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .count();
+    assert!(can_lines > 0);
+    assert_eq!(n("/can"), can_lines);
+    assert_eq!(n("/tf"), truths.len() + states.len());
+    let tf_truck = by["/tf"]
+        .iter()
+        .filter(|m| m.json["child_frame_id"] == "truck")
+        .count();
+    assert_eq!(tf_truck, truths.len());
+    assert_eq!(n("/scene/static"), 1);
+    assert_eq!(n("/scene/world"), truths.len());
+    assert_eq!(n("/scene/tracks"), states.len());
+    let new_paths = paths
+        .iter()
+        .filter(|p| p.status == PathStatus::NewPath)
+        .count();
+    assert!(new_paths > 0);
+    assert_eq!(n("/scene/path"), new_paths);
+    let mut versions: Vec<u32> = states.iter().map(|s| s.map.version).collect();
+    versions.dedup();
+    assert_eq!(n("/scene/map"), versions.len());
+    // Every SceneUpdate entity carries its primitives' frame.
+    for m in &by["/scene/static"] {
+        let frames: Vec<&str> = m.json["entities"]
+            .as_array()
+            .expect("entities")
+            .iter()
+            .map(|e| e["frame_id"].as_str().expect("frame_id"))
+            .collect();
+        assert!(
+            frames.contains(&"map") && frames.contains(&"truck"),
+            "{frames:?}"
+        );
+    }
+}
+
+fn run(args: &[&str]) {
+    let o = truck_sim(args, Duration::from_secs(300));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{args:?}: {stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("run.mcap ("), "{stdout}");
+}
+
+/// A lockstep run with two static obstacles and a re-plan: `run.mcap` against the logs, and a
+/// replay that writes it again byte for byte.
+#[test]
+fn lockstep_run_mcap_matches_the_logs_and_replay_rebuilds_it() {
+    let dir = out_dir("mcap-lockstep");
+    let file = scenario("two_obstacles");
+    run(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    check_run(&dir, false);
+
+    let mcap_before = std::fs::read(dir.join("run.mcap")).unwrap();
+    std::fs::remove_file(dir.join("run.mcap")).unwrap();
+    let o = truck_sim(&["replay", dir.to_str().unwrap()], Duration::from_secs(120));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}");
+    assert!(stdout.contains("17 channels"), "{stdout}");
+    assert!(stdout.contains("log time sim time"), "{stdout}");
+    assert_eq!(
+        std::fs::read(dir.join("run.mcap")).unwrap(),
+        mcap_before,
+        "replay rebuilds run.mcap"
+    );
+    // Not a run directory: exit 2.
+    let o = truck_sim(
+        &["replay", dir.join("log").to_str().unwrap()],
+        Duration::from_secs(60),
+    );
+    assert_eq!(o.status.code(), Some(2));
+}
+
+/// A realtime run: the log time is the recorder's wall-clock receipt, increasing, and the
+/// counts still match the logs.
+#[test]
+fn realtime_run_mcap_logs_wall_clock_receipt_times() {
+    let dir = out_dir("mcap-realtime");
+    let file = scenario("straight");
+    run(&[
+        "run",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--realtime",
+    ]);
+    assert!(dir.join("wall").join("receipt_ns.bin").exists());
+    check_run(&dir, true);
+}
