@@ -1,8 +1,8 @@
-//! `run.mcap` and `truck-sim replay` (issue 18) on real runs of the three
+//! `run.mcap`, `plots.svg` and `truck-sim replay` (issue 18) on real runs of the three
 //! processes: `run.mcap` read back with the `mcap` crate holds every channel, each logged topic
 //! with as many messages as its postcard log and their times (sim time in lockstep, the
 //! recorder's wall-clock receipt in realtime), the derived Foxglove channels with the counts
-//! their sources imply; a replay of the run directory writes the same file byte for byte.
+//! their sources imply; a replay of the run directory writes the same two files byte for byte.
 use ipc_types::{
     Actuation, ControllerState, ControllerTiming, PathMsg, PathStatus, PlanRequest, PlannerTiming,
     PlantTiming, SensorFrame, Truth,
@@ -250,10 +250,11 @@ fn run(args: &[&str]) {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(stdout.contains("run.mcap ("), "{stdout}");
+    assert!(stdout.contains("plots.svg, "), "{stdout}");
 }
 
-/// A lockstep run with two static obstacles and a re-plan: `run.mcap` against the logs, and a
-/// replay that writes it again byte for byte.
+/// A lockstep run with two static obstacles and a re-plan: `run.mcap` against the logs, the
+/// plots' seven panels, and a replay that writes both files again byte for byte.
 #[test]
 fn lockstep_run_mcap_matches_the_logs_and_replay_rebuilds_it() {
     let dir = out_dir("mcap-lockstep");
@@ -266,8 +267,23 @@ fn lockstep_run_mcap_matches_the_logs_and_replay_rebuilds_it() {
     ]);
     check_run(&dir, false);
 
+    let svg = std::fs::read_to_string(dir.join("plots.svg")).expect("plots.svg");
+    for title in [
+        "vRef against the true speed",
+        "Curvature: demand against the true curvature",
+        "Brake demand",
+        "Lateral error",
+        "Footprint clearance",
+        "Controller tick time",
+        "Moving-obstacle method engaged",
+    ] {
+        assert!(svg.contains(title), "plots.svg lacks {title:?}");
+    }
+    assert!(svg.contains("<polyline"), "plots.svg draws no curve");
+
     let mcap_before = std::fs::read(dir.join("run.mcap")).unwrap();
     std::fs::remove_file(dir.join("run.mcap")).unwrap();
+    std::fs::remove_file(dir.join("plots.svg")).unwrap();
     let o = truck_sim(&["replay", dir.to_str().unwrap()], Duration::from_secs(120));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}");
@@ -278,6 +294,7 @@ fn lockstep_run_mcap_matches_the_logs_and_replay_rebuilds_it() {
         mcap_before,
         "replay rebuilds run.mcap"
     );
+    assert_eq!(std::fs::read_to_string(dir.join("plots.svg")).unwrap(), svg);
     // Not a run directory: exit 2.
     let o = truck_sim(
         &["replay", dir.join("log").to_str().unwrap()],

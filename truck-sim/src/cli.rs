@@ -35,10 +35,11 @@ pub enum Command {
     ///
     /// Launches plant-sim, controller and planner as three OS processes (lockstep by default:
     /// deterministic, faster than real time), runs the scenario to its end, prints a summary
-    /// and writes DIR/report.json, DIR/trajectory.svg, DIR/run.mcap (every topic, for
-    /// Foxglove and PlotJuggler), DIR/log/*.bin (every message, postcard, length-prefixed),
-    /// DIR/wall/*.bin (the wall-clock timings), DIR/can.log (candump format: every CAN frame
-    /// sent), DIR/scenario.toml (a copy) and each process's stderr in DIR/*.stderr.log.
+    /// and writes DIR/report.json, DIR/trajectory.svg, DIR/plots.svg (signals against sim
+    /// time), DIR/run.mcap (every topic, for Foxglove and PlotJuggler), DIR/log/*.bin (every
+    /// message, postcard, length-prefixed), DIR/wall/*.bin (the wall-clock timings),
+    /// DIR/can.log (candump format: every CAN frame sent), DIR/scenario.toml (a copy) and each
+    /// process's stderr in DIR/*.stderr.log.
     #[command(
         verbatim_doc_comment,
         after_help = "\
@@ -107,19 +108,19 @@ Exit codes:
   2  bad usage, DIR unreadable or without scenarios, or OUT not creatable"
     )]
     Campaign(CampaignArgs),
-    /// Rebuilds run.mcap of a past run from its logs
+    /// Rebuilds run.mcap and plots.svg of a past run from its logs
     ///
     /// Reads DIR/log/*.bin, DIR/wall/*.bin and DIR/can.log of a finished run and writes
-    /// DIR/run.mcap anew, as `run` writes it; the scenario is
+    /// DIR/run.mcap and DIR/plots.svg anew, as `run` writes them; the scenario is
     /// DIR/scenario.toml (kept by `run`) unless --scenario names it (runs recorded before it
     /// was kept), with the seed and controller of DIR/report.json. A run without wall/ (recorded
-    /// before the timings were kept) gets empty timing channels.
+    /// before the timings were kept) gets empty timing channels and no tick-time curve.
     #[command(
         verbatim_doc_comment,
         after_help = "\
 Exit codes:
-  0  run.mcap was written
-  1  it could not be written (a log unreadable or truncated, DIR not writable)
+  0  both files were written
+  1  one could not be written (a log unreadable or truncated, DIR not writable)
   2  bad arguments: DIR is not a run directory (no log/), or the scenario is missing or
      invalid"
     )]

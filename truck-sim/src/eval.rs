@@ -599,8 +599,8 @@ fn rms_and_max(e: &[f64]) -> (f64, f64) {
 /// error at the nearest point), with the nearest point searched over the whole path when a path
 /// is installed and then in a window around the previous one, not cut at direction segments
 /// (`TrackedPath::update_nearest` fed with truth stalled on a run: 2.5 m RMS for pure pursuit on
-/// two_obstacles at seed 3, against 0.13 m with this search).
-fn true_lateral_errors(rec: &RunRecord) -> Vec<f64> {
+/// two_obstacles at seed 3, against 0.13 m with this search). Each as (sim time [s], error [m]).
+pub fn true_lateral_errors(rec: &RunRecord) -> Vec<(f64, f64)> {
     /// Points searched behind and ahead of the previous nearest point.
     const BACK: usize = 20;
     const AHEAD: usize = 80;
@@ -642,7 +642,7 @@ fn true_lateral_errors(rec: &RunRecord) -> Vec<f64> {
                 da.total_cmp(&db)
             })
             .unwrap_or(lo);
-        out.push(path.lateral_error(x, y));
+        out.push((s.header.sim_time_ns as f64 * 1e-9, path.lateral_error(x, y)));
     }
     out
 }
@@ -682,7 +682,8 @@ pub fn build_report(
         &p.sensors,
     ));
     let (lat_rms, lat_max) = rms_and_max(&rec.lateral_errors);
-    let (true_lat_rms, true_lat_max) = rms_and_max(&true_lateral_errors(rec));
+    let true_lat: Vec<f64> = true_lateral_errors(rec).iter().map(|p| p.1).collect();
+    let (true_lat_rms, true_lat_max) = rms_and_max(&true_lat);
     let st = rec.states.last();
     let sup = st.map(|s| &s.supervisor);
     Report {
@@ -891,7 +892,7 @@ mod tests {
             s.estimate.pose.y = t.truck.y + 0.5;
             rec.on_state(&s);
         }
-        let e = true_lateral_errors(&rec);
+        let e: Vec<f64> = true_lateral_errors(&rec).iter().map(|p| p.1).collect();
         assert_eq!(e.len(), 18);
         assert!(e[..8].iter().all(|&x| (x - 0.2).abs() < 1e-12), "{e:?}");
         assert!(e[8..].iter().all(|&x| (x + 0.1).abs() < 1e-12), "{e:?}");

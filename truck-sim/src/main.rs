@@ -18,6 +18,7 @@ mod cli;
 mod eval;
 mod generate;
 mod mcap_out;
+mod plots;
 mod replay;
 mod runlog;
 
@@ -681,8 +682,8 @@ fn run(args: &RunArgs) -> i32 {
         "trajectory.svg",
         &eval::trajectory_svg(&loaded, &recorder.rec),
     );
-    // run.mcap from the logs just written, as `truck-sim replay` does; the controller's loop
-    // has ended, so none of it is on the hot path.
+    // run.mcap and plots.svg from the logs just written, as `truck-sim replay` does; the
+    // controller's loop has ended, so none of it is on the hot path.
     let views = replay::write_views(&dir, &loaded);
     // A closed pipe (| head) must not turn a finished run into a panic.
     let mut stdout = std::io::stdout();

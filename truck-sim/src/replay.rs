@@ -1,15 +1,15 @@
-//! `truck-sim replay DIR`: rebuilds `run.mcap` of a past run from its logs (`log/*.bin`,
-//! `wall/*.bin`, `can.log`) and its scenario (`DIR/scenario.toml`, or `--scenario`).
-//! `truck-sim run` writes it the same way once its logs are flushed, so a replay of an
-//! unchanged run directory gives the same file.
+//! `truck-sim replay DIR`: rebuilds `run.mcap` and `plots.svg` of a past run from its logs
+//! (`log/*.bin`, `wall/*.bin`, `can.log`) and its scenario (`DIR/scenario.toml`, or
+//! `--scenario`). `truck-sim run` writes both the same way once its logs are flushed, so a
+//! replay of an unchanged run directory gives the same two files.
 
 use crate::cli::ReplayArgs;
-use crate::mcap_out;
+use crate::{mcap_out, plots};
 use config::Loaded;
 use std::path::Path;
 
-/// Writes `dir/run.mcap`; returns the summary line's part naming what was written
-/// ("run.mcap (… MB), "), and reports failures on stderr.
+/// Writes `dir/run.mcap` and `dir/plots.svg`; returns the summary line's part naming what was
+/// written ("run.mcap (… MB), plots.svg, "), and reports failures on stderr.
 pub fn write_views(dir: &Path, loaded: &Loaded) -> String {
     let mut wrote = String::new();
     match mcap_out::write(dir, loaded) {
@@ -19,6 +19,12 @@ pub fn write_views(dir: &Path, loaded: &Loaded) -> String {
             w.bytes as f64 / 1e6
         )),
         Err(e) => eprintln!("truck-sim: {}: {e}", dir.join(mcap_out::FILE).display()),
+    }
+    match plots::plots_svg(dir, loaded)
+        .and_then(|svg| std::fs::write(dir.join(plots::FILE), svg).map_err(|e| e.to_string()))
+    {
+        Ok(()) => wrote.push_str(&format!("{}, ", plots::FILE)),
+        Err(e) => eprintln!("truck-sim: {}: {e}", dir.join(plots::FILE).display()),
     }
     wrote
 }
@@ -90,6 +96,19 @@ pub fn command(args: &ReplayArgs) -> i32 {
         }
         Err(e) => {
             eprintln!("truck-sim: {}: {e}", dir.join(mcap_out::FILE).display());
+            ok = false;
+        }
+    }
+    match plots::plots_svg(dir, &loaded) {
+        Ok(svg) => match std::fs::write(dir.join(plots::FILE), svg) {
+            Ok(()) => println!("{}", dir.join(plots::FILE).display()),
+            Err(e) => {
+                eprintln!("truck-sim: {}: {e}", dir.join(plots::FILE).display());
+                ok = false;
+            }
+        },
+        Err(e) => {
+            eprintln!("truck-sim: {e}");
             ok = false;
         }
     }

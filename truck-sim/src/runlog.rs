@@ -1,4 +1,4 @@
-//! A run directory's logs, as the recorder writes them and as `run.mcap` and
+//! A run directory's logs, as the recorder writes them and as `run.mcap`, `plots.svg` and
 //! `truck-sim replay` read them back.
 //!
 //! - `log/<topic>.bin`: every message of a deterministic topic, postcard, each record prefixed
