@@ -162,6 +162,11 @@ fn assert_contract(c: &serde_json::Value, runs: u64) {
         let dir = Path::new(f["dir"].as_str().unwrap());
         assert!(dir.join("scenario.toml").exists(), "{f}");
         assert!(dir.join("report.json").exists(), "{f}");
+        // Runs go with --no-views; the campaign writes run.mcap and plots.svg of those it keeps.
+        if dir.join("log").is_dir() {
+            assert!(dir.join("run.mcap").exists(), "{f}");
+            assert!(dir.join("plots.svg").exists(), "{f}");
+        }
         let rerun = f["rerun"].as_str().unwrap();
         assert_eq!(
             rerun,
@@ -317,4 +322,40 @@ fn ci_campaign_of_30_fields_reaches_every_goal_without_a_collision() {
         failed.len()
     );
     let _ = std::fs::remove_dir_all(&base);
+}
+
+/// The campaign runs each field with `--no-views` and writes run.mcap and plots.svg only for
+/// the runs it keeps: a folder of `straight` (goal: deleted) and `no_path` (kept).
+#[test]
+fn a_campaign_writes_run_mcap_and_plots_only_for_the_runs_it_keeps() {
+    let base = out_dir("campaign-views");
+    let fields = base.join("fields");
+    std::fs::create_dir_all(&fields).unwrap();
+    for name in ["straight", "no_path"] {
+        std::fs::copy(scenario(name), fields.join(format!("{name}.toml"))).unwrap();
+    }
+    let out = base.join("out");
+    let c = campaign(&[
+        "campaign",
+        fields.to_str().unwrap(),
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(c["outcomes"]["goal_reached"], 1, "{c}");
+    assert_eq!(c["outcomes"]["no_path"], 1, "{c}");
+    let kept = out.join("failures").join("no_path");
+    for f in ["run.mcap", "plots.svg", "trajectory.svg", "report.json"] {
+        assert!(
+            kept.join(f).exists(),
+            "{} is missing",
+            kept.join(f).display()
+        );
+    }
+    let svg = std::fs::read_to_string(kept.join("plots.svg")).unwrap();
+    assert!(
+        svg.contains("no_path"),
+        "the plots' title names the outcome"
+    );
 }

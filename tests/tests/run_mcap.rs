@@ -303,6 +303,30 @@ fn lockstep_run_mcap_matches_the_logs_and_replay_rebuilds_it() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// `--no-views` writes neither; a replay of the run directory writes both.
+#[test]
+fn no_views_writes_neither_and_a_replay_writes_both() {
+    let dir = out_dir("mcap-noviews");
+    let file = scenario("straight");
+    let o = truck_sim(
+        &[
+            "run",
+            file.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--no-views",
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(o.status.success());
+    assert!(dir.join("log").is_dir() && dir.join("report.json").exists());
+    assert!(!dir.join("run.mcap").exists() && !dir.join("plots.svg").exists());
+    // The run's copy of its scenario is enough for a replay.
+    let o = truck_sim(&["replay", dir.to_str().unwrap()], Duration::from_secs(120));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.join("run.mcap").exists() && dir.join("plots.svg").exists());
+}
+
 /// A realtime run: the log time is the recorder's wall-clock receipt, increasing, and the
 /// counts still match the logs.
 #[test]

@@ -413,7 +413,9 @@ fn spawn_run(
         .arg("--out")
         .arg(dir)
         .arg("--controller")
-        .arg(controller);
+        .arg(controller)
+        // run.mcap and plots.svg only for the runs kept (`finish`): most runs are deleted.
+        .arg("--no-views");
     if let Some(m) = method {
         cmd.arg("--method").arg(m);
     }
@@ -771,6 +773,14 @@ fn finish(
             Some(n) => format!("{n}; {lost}"),
             None => lost,
         });
+    } else if keep.join("log").is_dir() {
+        // As `truck-sim replay` would; a failure to write them is on stderr, the row stands.
+        match crate::replay::run_scenario(&keep, None) {
+            Ok(loaded) => {
+                crate::replay::write_views(&keep, &loaded);
+            }
+            Err(e) => eprintln!("{e}"),
+        }
     }
     let mut rerun = format!(
         "truck-sim run {} --controller {}",

@@ -186,6 +186,12 @@ pub struct RunArgs {
         verbatim_doc_comment
     )]
     pub actuation: ActuationFrom,
+    /// Do not write run.mcap and plots.svg (`truck-sim replay DIR` writes them later)
+    ///
+    /// The campaign runs each field with it and writes both only for the runs it keeps
+    /// (writing them adds about a quarter to a lockstep run's CPU time).
+    #[arg(long, verbatim_doc_comment)]
+    pub no_views: bool,
 }
 
 /// `truck-sim plan`.

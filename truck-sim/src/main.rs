@@ -684,7 +684,11 @@ fn run(args: &RunArgs) -> i32 {
     );
     // run.mcap and plots.svg from the logs just written, as `truck-sim replay` does; the
     // controller's loop has ended, so none of it is on the hot path.
-    let views = replay::write_views(&dir, &loaded);
+    let views = if args.no_views {
+        String::new()
+    } else {
+        replay::write_views(&dir, &loaded)
+    };
     // A closed pipe (| head) must not turn a finished run into a panic.
     let mut stdout = std::io::stdout();
     let _ = write!(stdout, "{}", eval::summary(&report));
