@@ -118,6 +118,12 @@ impl LowLevelMpc {
 
     /// Tracking per step (4.3.4): lateral and longitudinal position, heading and speed error to
     /// the reference, heavier at the last step.
+    ///
+    /// Each term adds `2w qqᵀ` (upper triangle) and `2w e₀ q` with `q` the term's row of the
+    /// condensed prediction. The four rank-one updates of a step go through `H` in one pass,
+    /// each element receiving them in the order lateral, longitudinal, heading, speed (the
+    /// order of four separate passes, so the sums are bit-identical); heading and speed read
+    /// their rows of `G` directly. A term that is off (weight ≤ 0) multiplies a zero row.
     fn build_tracking_cost(&mut self, w: &TrackingWeights) {
         let n = self.n;
         let ns = self.ns();
@@ -140,34 +146,72 @@ impl LowLevelMpc {
                 ([0.0, 0.0, 0.0, 1.0], r.heading, w_psi),
                 ([0.0, 0.0, 1.0, 0.0], r.speed, self.p.w_speed),
             ];
-            for (a, target, w) in terms {
+            let mut wt = [0.0f64; 4];
+            let mut e0 = [0.0f64; 4];
+            let mut on = [false; 4];
+            for (t, (a, target, w)) in terms.iter().enumerate() {
                 let w = w * wf;
                 if w <= 0.0 {
                     continue;
                 }
-                let e0 = a[0] * self.cvec[k][ix::X]
+                on[t] = true;
+                wt[t] = w;
+                e0[t] = a[0] * self.cvec[k][ix::X]
                     + a[1] * self.cvec[k][ix::Y]
                     + a[2] * self.cvec[k][ix::V]
                     + a[3] * self.cvec[k][ix::PSI]
                     - target;
-                self.state_row_into_qbuf(
-                    k,
-                    &[(ix::X, a[0]), (ix::Y, a[1]), (ix::V, a[2]), (ix::PSI, a[3])],
-                    ns,
-                    hi,
-                );
-                let qbuf = &self.qbuf;
-                for i in ns..hi {
-                    let qi = qbuf[i];
-                    if qi == 0.0 {
+            }
+            // The lateral and longitudinal rows: Σ coef · G_k[state], as `state_row_into_qbuf`.
+            for (t, buf) in [(0, &mut self.qlat), (1, &mut self.qlon)] {
+                buf[ns..hi].fill(0.0);
+                if !on[t] {
+                    continue;
+                }
+                let a = terms[t].0;
+                for (st, c) in [(ix::X, a[0]), (ix::Y, a[1])] {
+                    if c == 0.0 {
                         continue;
                     }
-                    let w2 = 2.0 * w * qi;
-                    self.qp.g[i] += w2 * e0;
-                    let row = &mut self.qp.h[i * cn + i..i * cn + hi];
-                    for (hj, &qj) in row.iter_mut().zip(&qbuf[i..hi]) {
-                        *hj += w2 * qj;
+                    let g = &self.gmat[(k * NX + st) * cn + ns..(k * NX + st) * cn + hi];
+                    for (q, &gv) in buf[ns..hi].iter_mut().zip(g) {
+                        *q += c * gv;
                     }
+                }
+            }
+            let row_of = |st: usize| (k * NX + st) * cn;
+            let qa = &self.qlat[..hi];
+            let qb = &self.qlon[..hi];
+            let qc = if on[2] {
+                &self.gmat[row_of(ix::PSI)..row_of(ix::PSI) + hi]
+            } else {
+                &self.qzero[..hi]
+            };
+            let qd = if on[3] {
+                &self.gmat[row_of(ix::V)..row_of(ix::V) + hi]
+            } else {
+                &self.qzero[..hi]
+            };
+            for i in ns..hi {
+                let q = [qa[i], qb[i], qc[i], qd[i]];
+                let mut w2 = [0.0f64; 4];
+                let mut gi = self.qp.g[i];
+                for t in 0..4 {
+                    if q[t] != 0.0 {
+                        w2[t] = 2.0 * wt[t] * q[t];
+                        gi += w2[t] * e0[t];
+                    }
+                }
+                self.qp.g[i] = gi;
+                let row = &mut self.qp.h[i * cn + i..i * cn + hi];
+                let (qa, qb, qc, qd) = (&qa[i..hi], &qb[i..hi], &qc[i..hi], &qd[i..hi]);
+                for (j, hj) in row.iter_mut().enumerate() {
+                    let mut v = *hj;
+                    v += w2[0] * qa[j];
+                    v += w2[1] * qb[j];
+                    v += w2[2] * qc[j];
+                    v += w2[3] * qd[j];
+                    *hj = v;
                 }
             }
         }
