@@ -144,8 +144,13 @@ impl TruckModel {
 
     /// `ẋ = f(x, u)`, the smooth model of (4.7) (no saturations).
     pub fn f(&self, x: &State, u: &Input) -> State {
+        self.f_sc(x, u, x[ix::PSI].sin_cos())
+    }
+
+    /// [`Self::f`] with `(sin ψ, cos ψ)` of `x` already known.
+    #[inline]
+    pub fn f_sc(&self, x: &State, u: &Input, (s, c): (f64, f64)) -> State {
         let v = x[ix::V];
-        let (s, c) = x[ix::PSI].sin_cos();
         State::from([
             v * c,
             v * s,
@@ -178,9 +183,16 @@ impl TruckModel {
 
     /// Jacobians `(∂f/∂x, ∂f/∂u)` of [`Self::f`] at `(x, u)` (3.14).
     pub fn jacobians(&self, x: &State, u: &Input) -> (MatA, MatB) {
+        self.jacobians_sc(x, u, x[ix::PSI].sin_cos())
+    }
+
+    /// [`Self::jacobians`] with `(sin ψ, cos ψ)` of `x` already known.
+    ///
+    /// The sparsity of `∂f/∂x` set here is the one [`Self::backward_euler`] eliminates by.
+    #[inline]
+    fn jacobians_sc(&self, x: &State, u: &Input, (sn, cs): (f64, f64)) -> (MatA, MatB) {
         let _ = u;
         let v = x[ix::V];
-        let (sn, cs) = x[ix::PSI].sin_cos();
         let (sg, dsg) = sigma(v);
         let mut a = MatA::zeros();
         a[(ix::X, ix::V)] = cs;
@@ -206,19 +218,61 @@ impl TruckModel {
     /// One backward-Euler step (3.10.2) `x⁺ = x + h f(x⁺, u)`, linearised (3.14) about
     /// `(x_lin, u_lin)`: returns `(A, B, d)` with `x⁺ ≈ A x + B u + d`, exact when `x_lin`
     /// solves the implicit equation. `None` when `I − h ∂f/∂x` is singular.
+    ///
+    /// `A = (I − h ∂f/∂x)⁻¹`, `B = A h ∂f/∂u`, `d = A h (f − ∂f/∂x x_lin − ∂f/∂u u_lin)`, each by
+    /// elimination in the model's own order instead of a dense inverse (a dense LU and two
+    /// triangular solves per step were a fifth of the tick): `a_b` and `c` are first-order
+    /// lags, `v` and `e_i` a 2 × 2 block (the PI law) fed by `a_b`, then `ψ` from `v` and `c`,
+    /// then `X` and `Y` from `v` and `ψ`. The entries that are structurally zero stay exact
+    /// zeros, which the condensing skips.
     pub fn backward_euler(
         &self,
         x_lin: &State,
         u_lin: &Input,
         h: f64,
     ) -> Option<(MatA, MatB, State)> {
-        let (fx, fu) = self.jacobians(x_lin, u_lin);
-        let f0 = self.f(x_lin, u_lin);
-        let m = MatA::identity() - fx * h;
-        let minv = m.try_inverse()?;
-        let a = minv;
-        let b = minv * fu * h;
-        let d = minv * ((f0 - fx * x_lin - fu * u_lin) * h);
+        let sc = x_lin[ix::PSI].sin_cos();
+        let (fx, fu) = self.jacobians_sc(x_lin, u_lin, sc);
+        let f0 = self.f_sc(x_lin, u_lin, sc);
+        // M = I − h fx, only its structural non-zeros.
+        let m = |i: usize, j: usize| -h * fx[(i, j)];
+        let m_ab = 1.0 + m(ix::AB, ix::AB);
+        let m_c = 1.0 + m(ix::C, ix::C);
+        let (m_vv, m_ve, m_va) = (1.0 + m(ix::V, ix::V), m(ix::V, ix::EI), m(ix::V, ix::AB));
+        let m_ev = m(ix::EI, ix::V);
+        let det_v = m_vv - m_ve * m_ev;
+        let (m_pv, m_pc) = (m(ix::PSI, ix::V), m(ix::PSI, ix::C));
+        let (m_xv, m_xp) = (m(ix::X, ix::V), m(ix::X, ix::PSI));
+        let (m_yv, m_yp) = (m(ix::Y, ix::V), m(ix::Y, ix::PSI));
+        let pivots_ok = [m_ab, m_c, det_v]
+            .iter()
+            .all(|p| p.is_finite() && *p != 0.0);
+        if !pivots_ok {
+            return None;
+        }
+        // y = M⁻¹ r.
+        let solve = |r: &State| -> State {
+            let y_ab = r[ix::AB] / m_ab;
+            let y_c = r[ix::C] / m_c;
+            let y_v = (r[ix::V] - m_va * y_ab - m_ve * r[ix::EI]) / det_v;
+            let y_ei = r[ix::EI] - m_ev * y_v;
+            let y_psi = r[ix::PSI] - m_pv * y_v - m_pc * y_c;
+            let y_x = r[ix::X] - m_xv * y_v - m_xp * y_psi;
+            let y_y = r[ix::Y] - m_yv * y_v - m_yp * y_psi;
+            State::from([y_x, y_y, y_v, y_psi, y_c, y_ei, y_ab])
+        };
+        let mut a = MatA::zeros();
+        for j in 0..NX {
+            let mut e = State::zeros();
+            e[j] = 1.0;
+            a.set_column(j, &solve(&e));
+        }
+        let mut b = MatB::zeros();
+        for j in 0..NU {
+            let col: State = fu.column(j) * h;
+            b.set_column(j, &solve(&col));
+        }
+        let d = solve(&((f0 - fx * x_lin - fu * u_lin) * h));
         Some((a, b, d))
     }
 
@@ -278,6 +332,40 @@ mod tests {
             let col = (m.f(&x, &up) - m.f(&x, &um)) / (2.0 * e);
             for i in 0..NX {
                 assert!((col[i] - b[(i, j)]).abs() < 1e-6, "B[{i},{j}]");
+            }
+        }
+    }
+
+    /// The elimination of `backward_euler` against a dense inverse of `I − h ∂f/∂x`, forward,
+    /// standing (inside the σ fade) and reversing, braked and not.
+    #[test]
+    fn backward_euler_matches_the_dense_inverse() {
+        let m = model();
+        let h = 0.1;
+        let cases = [
+            ([1.0, 2.0, 7.0, 0.4, 0.02, 0.5, 1.2], [8.0, 0.03, 0.7]),
+            ([-3.0, 5.0, 0.1, -2.9, -0.05, -0.2, 2.0], [0.5, -0.04, 1.5]),
+            ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0]),
+            ([10.0, -4.0, -1.5, 3.1, 0.1, 0.3, 0.0], [-2.0, 0.1, 0.0]),
+            ([2.0, 1.0, 25.0, 1.2, -0.01, 4.0, 0.5], [27.0, 0.0, 0.2]),
+        ];
+        for (x, u) in cases {
+            let (x, u) = (State::from(x), Input::from(u));
+            let (fx, fu) = m.jacobians(&x, &u);
+            let minv = (MatA::identity() - fx * h).try_inverse().unwrap();
+            let f0 = m.f(&x, &u);
+            let d_ref = minv * ((f0 - fx * x - fu * u) * h);
+            let (a, b, d) = m.backward_euler(&x, &u, h).unwrap();
+            let close = |p: f64, q: f64| (p - q).abs() <= 1e-12 * (1.0 + q.abs());
+            for i in 0..NX {
+                for j in 0..NX {
+                    assert!(close(a[(i, j)], minv[(i, j)]), "A[{i},{j}] at {x}");
+                }
+                for j in 0..NU {
+                    let r = (minv * fu * h)[(i, j)];
+                    assert!(close(b[(i, j)], r), "B[{i},{j}] at {x}");
+                }
+                assert!(close(d[i], d_ref[i]), "d[{i}] at {x}");
             }
         }
     }

@@ -106,7 +106,9 @@ impl LowLevelMpc {
         for k in 0..self.n {
             let xk = self.xbar[k];
             let u = self.ubar[k];
-            let mut guess = xk + self.model.f(&xk, &u) * self.h;
+            let sc = xk[ix::PSI].sin_cos();
+            self.xbar_sc[k] = sc;
+            let mut guess = xk + self.model.f_sc(&xk, &u, sc) * self.h;
             if !guess.iter().all(|v| v.is_finite()) {
                 guess = xk;
             }
@@ -119,9 +121,7 @@ impl LowLevelMpc {
             self.d_vecs[k] = d;
             self.xbar[k + 1] = a * xk + b * u + d;
         }
-        for k in 0..=self.n {
-            self.xbar_sc[k] = self.xbar[k][ix::PSI].sin_cos();
-        }
+        self.xbar_sc[self.n] = self.xbar[self.n][ix::PSI].sin_cos();
     }
 
     /// The nearest static obstacles within `obstacle_range_m`.
