@@ -46,6 +46,12 @@ impl LowLevelMpc {
     }
 
     /// Condensing: `x_k = G_k z + c_k` (`gmat`, `cvec`) from `x0` and the linearised dynamics.
+    ///
+    /// `G_{k+1} = M_k⁻¹ (G_k + h ∂f/∂u E_k)` with the step's elimination
+    /// ([`super::model::EulerFactors::solve_rows`], about sixteen operations per column, row
+    /// by row over the columns in use) instead of the dense `A_k G_k + B_k E_k` (27 non-zeros
+    /// of `A_k` per column); `E_k` puts the inputs on the columns of step k's block. The
+    /// columns of the slacks and of the blocks after step k's stay zero.
     fn build_dynamics(&mut self, x0: &State) {
         let n = self.n;
         let ns = self.ns();
@@ -56,42 +62,25 @@ impl LowLevelMpc {
         }
         self.cvec[0] = *x0;
         for k in 0..n {
-            let a = self.a_mats[k];
-            let b = self.b_mats[k];
-            let blk = self.block_of[k];
-            let hi_prev = if k == 0 {
-                ns
-            } else {
-                ns + 3 * (self.block_of[k - 1] + 1)
-            };
+            let ef = self.euler[k];
+            let base = ns + 3 * self.block_of[k];
+            let hi = base + 3;
             let (cur, next) = self.gmat.split_at_mut((k + 1) * NX * cn);
             let cur = &cur[k * NX * cn..];
-            for i in 0..NX {
-                next[i * cn..i * cn + nz].fill(0.0);
+            let mut it = next.chunks_exact_mut(cn);
+            let mut rows: [&mut [f64]; NX] =
+                core::array::from_fn(|_| it.next().expect("gmat holds N + 1 steps"));
+            for (i, row) in rows.iter_mut().enumerate() {
+                row[..ns].fill(0.0);
+                row[ns..hi].copy_from_slice(&cur[i * cn + ns..i * cn + hi]);
+                row[hi..nz].fill(0.0);
             }
-            // next[i] = Σ_p A[i][p] cur[p] over the columns in use (row-wise, same sums). A of
-            // (4.6)-(4.8) is about half zeros; skipping them leaves every sum bit-identical
-            // (the row starts at +0, so adding a ±0 product never changes it).
-            for i in 0..NX {
-                let row = &mut next[i * cn + ns..i * cn + hi_prev];
-                for p in 0..NX {
-                    let aip = a[(i, p)];
-                    if aip == 0.0 {
-                        continue;
-                    }
-                    let src = &cur[p * cn + ns..p * cn + hi_prev];
-                    for (v, &c) in row.iter_mut().zip(src) {
-                        *v += aip * c;
-                    }
-                }
-            }
-            let base = ns + 3 * blk;
+            let mut rows = rows.map(|r| &mut r[ns..hi]);
             for j in 0..3 {
-                for i in 0..NX {
-                    next[i * cn + base + j] += b[(i, j)];
-                }
+                ef.add_input_rows(&mut rows, base - ns + j, j);
             }
-            self.cvec[k + 1] = a * self.cvec[k] + self.d_vecs[k];
+            ef.solve_rows(rows);
+            self.cvec[k + 1] = self.a_mats[k] * self.cvec[k] + self.d_vecs[k];
         }
     }
 
@@ -162,21 +151,13 @@ impl LowLevelMpc {
                     + a[3] * self.cvec[k][ix::PSI]
                     - target;
             }
-            // The lateral and longitudinal rows: Σ coef · G_k[state], as `state_row_into_qbuf`.
+            // The lateral and longitudinal rows: Σ coef · G_k[state].
             for (t, buf) in [(0, &mut self.qlat), (1, &mut self.qlon)] {
                 buf[ns..hi].fill(0.0);
-                if !on[t] {
-                    continue;
-                }
-                let a = terms[t].0;
-                for (st, c) in [(ix::X, a[0]), (ix::Y, a[1])] {
-                    if c == 0.0 {
-                        continue;
-                    }
-                    let g = &self.gmat[(k * NX + st) * cn + ns..(k * NX + st) * cn + hi];
-                    for (q, &gv) in buf[ns..hi].iter_mut().zip(g) {
-                        *q += c * gv;
-                    }
+                if on[t] {
+                    let a = terms[t].0;
+                    let coefs = [(ix::X, a[0]), (ix::Y, a[1])];
+                    add_state_rows(&mut buf[ns..hi], &self.gmat, k, cn, &coefs, ns);
                 }
             }
             let row_of = |st: usize| (k * NX + st) * cn;
@@ -514,21 +495,6 @@ impl LowLevelMpc {
         }
     }
 
-    /// `qbuf[ns..hi] = Σ coef · G_k[state]`.
-    fn state_row_into_qbuf(&mut self, k: usize, coefs: &[(usize, f64)], ns: usize, hi: usize) {
-        let cn = self.qp.cap_n();
-        self.qbuf[..hi].fill(0.0);
-        for &(st, c) in coefs {
-            if c == 0.0 {
-                continue;
-            }
-            let g = &self.gmat[(k * NX + st) * cn + ns..(k * NX + st) * cn + hi];
-            for (q, &gv) in self.qbuf[ns..hi].iter_mut().zip(g) {
-                *q += c * gv;
-            }
-        }
-    }
-
     fn push_bound(&mut self, col: usize, sign: f64, b: f64, key: u32) {
         if let Some(r) = self.qp.push_row(col, col + 1, b) {
             self.qp.row_mut(r)[col] = sign;
@@ -549,13 +515,13 @@ impl LowLevelMpc {
         b: f64,
     ) {
         let ns = self.ns();
-        self.state_row_into_qbuf(k, states, ns, hi);
         let Some(r) = self.qp.push_row(0, hi, b) else {
             self.row_overflow += 1;
             return;
         };
+        let cn = self.qp.cap_n();
         let row = self.qp.row_mut(r);
-        row[ns..hi].copy_from_slice(&self.qbuf[ns..hi]);
+        add_state_rows(&mut row[ns..hi], &self.gmat, k, cn, states, ns);
         for &(c, v) in inputs {
             row[c] += v;
         }
@@ -644,13 +610,14 @@ impl LowLevelMpc {
         let b = c - cst - (nx * ck[ix::X] + ny * ck[ix::Y] + kap * ck[ix::PSI]);
         let ns = self.ns();
         let hi = ns + 3 * (self.block_of[k - 1] + 1);
-        self.state_row_into_qbuf(k, &[(ix::X, nx), (ix::Y, ny), (ix::PSI, kap)], ns, hi);
         let Some(r) = self.qp.push_row(0, hi, b) else {
             self.row_overflow += 1;
             return;
         };
+        let cn = self.qp.cap_n();
         let row = self.qp.row_mut(r);
-        row[ns..hi].copy_from_slice(&self.qbuf[ns..hi]);
+        let states = [(ix::X, nx), (ix::Y, ny), (ix::PSI, kap)];
+        add_state_rows(&mut row[ns..hi], &self.gmat, k, cn, &states, ns);
         row[slack] = -1.0;
         self.slack_used[slack] = true;
         // Keyed by obstacle (static position among those with rows, or moving position after
@@ -662,5 +629,27 @@ impl LowLevelMpc {
             MAX_QP_STATIC + slack - 1 - n_qp_static
         };
         self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
+    }
+}
+
+/// `dst += Σ coef · G_k[state]` over the columns `ns..ns + dst.len()` (zero coefficients
+/// skipped), with `G` stored as `gmat` (row `k·NX + state`, stride `cn`).
+fn add_state_rows(
+    dst: &mut [f64],
+    gmat: &[f64],
+    k: usize,
+    cn: usize,
+    coefs: &[(usize, f64)],
+    ns: usize,
+) {
+    for &(st, c) in coefs {
+        if c == 0.0 {
+            continue;
+        }
+        let off = (k * NX + st) * cn + ns;
+        let g = &gmat[off..off + dst.len()];
+        for (q, &gv) in dst.iter_mut().zip(g) {
+            *q += c * gv;
+        }
     }
 }

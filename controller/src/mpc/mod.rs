@@ -105,7 +105,7 @@ mod prepare;
 pub mod qp;
 pub mod reference;
 
-use crate::mpc::model::{iu, ix, Input, MatA, MatB, State, TruckModel, NX};
+use crate::mpc::model::{iu, ix, EulerFactors, Input, MatA, State, TruckModel, NX};
 use crate::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
 use crate::mpc::reference::{PathCache, RefPoint, Segment};
 use config::controller::MovingObstacleMethod;
@@ -343,8 +343,9 @@ pub struct LowLevelMpc {
     rear_m: f64,
     qp: DenseQp,
     solver: ActiveSetSolver,
+    /// The elimination of each step's backward-Euler matrix (the condensing applies it).
+    euler: Vec<EulerFactors>,
     a_mats: Vec<MatA>,
-    b_mats: Vec<MatB>,
     d_vecs: Vec<State>,
     xbar: Vec<State>,
     xbar_sc: Vec<(f64, f64)>,
@@ -353,7 +354,6 @@ pub struct LowLevelMpc {
     ubar: Vec<Input>,
     gmat: Vec<f64>,
     cvec: Vec<State>,
-    qbuf: Vec<f64>,
     /// The lateral and longitudinal tracking rows of one step, and a zero row (a term off).
     qlat: Vec<f64>,
     qlon: Vec<f64>,
@@ -519,8 +519,8 @@ impl LowLevelMpc {
             rear_m: fp.rear_m,
             qp: DenseQp::new(cap_n, cap_m),
             solver: ActiveSetSolver::new(cap_n, cap_m),
+            euler: vec![EulerFactors::identity(); n],
             a_mats: vec![MatA::zeros(); n],
-            b_mats: vec![MatB::zeros(); n],
             d_vecs: vec![State::zeros(); n],
             xbar: vec![State::zeros(); n + 1],
             xbar_sc: vec![(0.0, 1.0); n + 1],
@@ -528,7 +528,6 @@ impl LowLevelMpc {
             ubar: vec![Input::zeros(); n],
             gmat: vec![0.0; (n + 1) * NX * cap_n],
             cvec: vec![State::zeros(); n + 1],
-            qbuf: vec![0.0; cap_n],
             qlat: vec![0.0; cap_n],
             qlon: vec![0.0; cap_n],
             qzero: vec![0.0; cap_n],
@@ -863,7 +862,8 @@ impl LowLevelMpc {
         let cn = self.qp.cap_n();
         for k in 0..=self.n {
             let mut x = self.cvec[k];
-            for i in 0..NX {
+            // Only the states the output carries.
+            for i in [ix::X, ix::Y, ix::V, ix::PSI] {
                 let row = &self.gmat[(k * NX + i) * cn..(k * NX + i) * cn + nz];
                 let mut s = 0.0;
                 for (a, b) in row.iter().zip(self.sol[..nz].iter()) {

@@ -97,6 +97,128 @@ pub struct TruckModel {
     pub v_max: f64,
 }
 
+/// The elimination of `M = I − h ∂f/∂x` of one backward-Euler step (3.10.2), in the model's
+/// own order: `a_b` and `c` are first-order lags, `v` and `e_i` a 2 × 2 block (the PI law) fed
+/// by `a_b`, then `ψ` from `v` and `c`, then `X` and `Y` from `v` and `ψ`; and the non-zeros of
+/// `h ∂f/∂u`. [`Self::solve`] is `M⁻¹ r` in about twenty operations; the condensing applies it
+/// to every column of the prediction instead of multiplying by the dense `A = M⁻¹`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EulerFactors {
+    inv_ab: f64,
+    inv_c: f64,
+    inv_v: f64,
+    m_va: f64,
+    m_ve: f64,
+    m_ev: f64,
+    m_pv: f64,
+    m_pc: f64,
+    m_xv: f64,
+    m_xp: f64,
+    m_yv: f64,
+    m_yp: f64,
+    hb_v_vref: f64,
+    hb_ei_vref: f64,
+    hb_c_cd: f64,
+    hb_ab_bd: f64,
+}
+
+impl EulerFactors {
+    /// `M = I` and `h ∂f/∂u = 0` (a step whose linearisation failed: `A = I`, `B = 0`).
+    pub fn identity() -> Self {
+        Self {
+            inv_ab: 1.0,
+            inv_c: 1.0,
+            inv_v: 1.0,
+            m_va: 0.0,
+            m_ve: 0.0,
+            m_ev: 0.0,
+            m_pv: 0.0,
+            m_pc: 0.0,
+            m_xv: 0.0,
+            m_xp: 0.0,
+            m_yv: 0.0,
+            m_yp: 0.0,
+            hb_v_vref: 0.0,
+            hb_ei_vref: 0.0,
+            hb_c_cd: 0.0,
+            hb_ab_bd: 0.0,
+        }
+    }
+
+    /// `M⁻¹ r`.
+    #[inline]
+    pub fn solve(&self, r: &[f64; NX]) -> [f64; NX] {
+        let y_ab = r[ix::AB] * self.inv_ab;
+        let y_c = r[ix::C] * self.inv_c;
+        let y_v = (r[ix::V] - self.m_va * y_ab - self.m_ve * r[ix::EI]) * self.inv_v;
+        let y_ei = r[ix::EI] - self.m_ev * y_v;
+        let y_psi = r[ix::PSI] - self.m_pv * y_v - self.m_pc * y_c;
+        let y_x = r[ix::X] - self.m_xv * y_v - self.m_xp * y_psi;
+        let y_y = r[ix::Y] - self.m_yv * y_v - self.m_yp * y_psi;
+        [y_x, y_y, y_v, y_psi, y_c, y_ei, y_ab]
+    }
+
+    /// [`Self::solve`] applied to every column of the matrix whose rows are `rows` (all the
+    /// same length, in the state order), in place: the same operations on each column as
+    /// [`Self::solve`], so the same bits, but row by row, so the loop runs over contiguous
+    /// memory.
+    #[inline]
+    pub fn solve_rows(&self, rows: [&mut [f64]; NX]) {
+        let [rx, ry, rv, rpsi, rc, rei, rab] = rows;
+        let len = rx.len();
+        let (ry, rv, rpsi) = (&mut ry[..len], &mut rv[..len], &mut rpsi[..len]);
+        let (rc, rei, rab) = (&mut rc[..len], &mut rei[..len], &mut rab[..len]);
+        for c in 0..len {
+            let y_ab = rab[c] * self.inv_ab;
+            let y_c = rc[c] * self.inv_c;
+            let y_v = (rv[c] - self.m_va * y_ab - self.m_ve * rei[c]) * self.inv_v;
+            let y_ei = rei[c] - self.m_ev * y_v;
+            let y_psi = rpsi[c] - self.m_pv * y_v - self.m_pc * y_c;
+            rx[c] = rx[c] - self.m_xv * y_v - self.m_xp * y_psi;
+            ry[c] = ry[c] - self.m_yv * y_v - self.m_yp * y_psi;
+            rv[c] = y_v;
+            rpsi[c] = y_psi;
+            rc[c] = y_c;
+            rei[c] = y_ei;
+            rab[c] = y_ab;
+        }
+    }
+
+    /// `r += h ∂f/∂u e_j` on the rows of [`Self::solve_rows`], at column `col`.
+    #[inline]
+    pub fn add_input_rows(&self, rows: &mut [&mut [f64]; NX], col: usize, j: usize) {
+        match j {
+            iu::VREF => {
+                rows[ix::V][col] += self.hb_v_vref;
+                rows[ix::EI][col] += self.hb_ei_vref;
+            }
+            iu::CD => rows[ix::C][col] += self.hb_c_cd,
+            _ => rows[ix::AB][col] += self.hb_ab_bd,
+        }
+    }
+
+    /// Column `j` of `h ∂f/∂u` (`B = M⁻¹ h ∂f/∂u`).
+    #[inline]
+    pub fn input_column(&self, j: usize) -> [f64; NX] {
+        let mut r = [0.0; NX];
+        self.add_input(&mut r, j);
+        r
+    }
+
+    /// `r += h ∂f/∂u e_j`.
+    #[inline]
+    pub fn add_input(&self, r: &mut [f64; NX], j: usize) {
+        match j {
+            iu::VREF => {
+                r[ix::V] += self.hb_v_vref;
+                r[ix::EI] += self.hb_ei_vref;
+            }
+            iu::CD => r[ix::C] += self.hb_c_cd,
+            _ => r[ix::AB] += self.hb_ab_bd,
+        }
+    }
+}
+
 #[inline]
 fn sigma(v: f64) -> (f64, f64) {
     if v >= V_EPS {
@@ -218,19 +340,26 @@ impl TruckModel {
     /// One backward-Euler step (3.10.2) `x⁺ = x + h f(x⁺, u)`, linearised (3.14) about
     /// `(x_lin, u_lin)`: returns `(A, B, d)` with `x⁺ ≈ A x + B u + d`, exact when `x_lin`
     /// solves the implicit equation. `None` when `I − h ∂f/∂x` is singular.
-    ///
-    /// `A = (I − h ∂f/∂x)⁻¹`, `B = A h ∂f/∂u`, `d = A h (f − ∂f/∂x x_lin − ∂f/∂u u_lin)`, each by
-    /// elimination in the model's own order instead of a dense inverse (a dense LU and two
-    /// triangular solves per step were a fifth of the tick): `a_b` and `c` are first-order
-    /// lags, `v` and `e_i` a 2 × 2 block (the PI law) fed by `a_b`, then `ψ` from `v` and `c`,
-    /// then `X` and `Y` from `v` and `ψ`. The entries that are structurally zero stay exact
-    /// zeros, which the condensing skips.
     pub fn backward_euler(
         &self,
         x_lin: &State,
         u_lin: &Input,
         h: f64,
     ) -> Option<(MatA, MatB, State)> {
+        self.backward_euler_factored(x_lin, u_lin, h)
+            .map(|(_, a, b, d)| (a, b, d))
+    }
+
+    /// [`Self::backward_euler`] with the elimination it was computed by ([`EulerFactors`]):
+    /// `A = (I − h ∂f/∂x)⁻¹`, `B = A h ∂f/∂u`, `d = A h (f − ∂f/∂x x_lin − ∂f/∂u u_lin)`, each by
+    /// elimination in the model's own order instead of a dense inverse (a dense LU and two
+    /// triangular solves per step were a fifth of the tick).
+    pub fn backward_euler_factored(
+        &self,
+        x_lin: &State,
+        u_lin: &Input,
+        h: f64,
+    ) -> Option<(EulerFactors, MatA, MatB, State)> {
         let sc = x_lin[ix::PSI].sin_cos();
         let (fx, fu) = self.jacobians_sc(x_lin, u_lin, sc);
         let f0 = self.f_sc(x_lin, u_lin, sc);
@@ -241,39 +370,43 @@ impl TruckModel {
         let (m_vv, m_ve, m_va) = (1.0 + m(ix::V, ix::V), m(ix::V, ix::EI), m(ix::V, ix::AB));
         let m_ev = m(ix::EI, ix::V);
         let det_v = m_vv - m_ve * m_ev;
-        let (m_pv, m_pc) = (m(ix::PSI, ix::V), m(ix::PSI, ix::C));
-        let (m_xv, m_xp) = (m(ix::X, ix::V), m(ix::X, ix::PSI));
-        let (m_yv, m_yp) = (m(ix::Y, ix::V), m(ix::Y, ix::PSI));
         let pivots_ok = [m_ab, m_c, det_v]
             .iter()
             .all(|p| p.is_finite() && *p != 0.0);
         if !pivots_ok {
             return None;
         }
-        // y = M⁻¹ r.
-        let solve = |r: &State| -> State {
-            let y_ab = r[ix::AB] / m_ab;
-            let y_c = r[ix::C] / m_c;
-            let y_v = (r[ix::V] - m_va * y_ab - m_ve * r[ix::EI]) / det_v;
-            let y_ei = r[ix::EI] - m_ev * y_v;
-            let y_psi = r[ix::PSI] - m_pv * y_v - m_pc * y_c;
-            let y_x = r[ix::X] - m_xv * y_v - m_xp * y_psi;
-            let y_y = r[ix::Y] - m_yv * y_v - m_yp * y_psi;
-            State::from([y_x, y_y, y_v, y_psi, y_c, y_ei, y_ab])
+        let ef = EulerFactors {
+            inv_ab: 1.0 / m_ab,
+            inv_c: 1.0 / m_c,
+            inv_v: 1.0 / det_v,
+            m_va,
+            m_ve,
+            m_ev,
+            m_pv: m(ix::PSI, ix::V),
+            m_pc: m(ix::PSI, ix::C),
+            m_xv: m(ix::X, ix::V),
+            m_xp: m(ix::X, ix::PSI),
+            m_yv: m(ix::Y, ix::V),
+            m_yp: m(ix::Y, ix::PSI),
+            hb_v_vref: h * fu[(ix::V, iu::VREF)],
+            hb_ei_vref: h * fu[(ix::EI, iu::VREF)],
+            hb_c_cd: h * fu[(ix::C, iu::CD)],
+            hb_ab_bd: h * fu[(ix::AB, iu::BD)],
         };
         let mut a = MatA::zeros();
         for j in 0..NX {
-            let mut e = State::zeros();
+            let mut e = [0.0; NX];
             e[j] = 1.0;
-            a.set_column(j, &solve(&e));
+            a.set_column(j, &State::from(ef.solve(&e)));
         }
         let mut b = MatB::zeros();
         for j in 0..NU {
-            let col: State = fu.column(j) * h;
-            b.set_column(j, &solve(&col));
+            b.set_column(j, &State::from(ef.solve(&ef.input_column(j))));
         }
-        let d = solve(&((f0 - fx * x_lin - fu * u_lin) * h));
-        Some((a, b, d))
+        let r = (f0 - fx * x_lin - fu * u_lin) * h;
+        let d = State::from(ef.solve(&r.into()));
+        Some((ef, a, b, d))
     }
 
     /// Integrates the saturated model [`Self::f_plant`] over `dt` with `substeps` RK4 steps.

@@ -3,7 +3,7 @@
 //! selection of the static obstacles ((4.9)–(4.14), the nearest `max_static_obstacles` within
 //! `obstacle_range_m`, and of those the ones near the plan that get rows in the QP).
 
-use super::model::{iu, ix, Input, MatA, MatB, State};
+use super::model::{iu, ix, EulerFactors, Input, MatA, MatB, State};
 use super::reference::Segment;
 use super::{
     finite, insert_nearest, HVec, LowLevelMpc, CUSP_OVERSHOOT_M, CUSP_STOPPED_MPS, MAX_CIRCLES,
@@ -112,12 +112,17 @@ impl LowLevelMpc {
             if !guess.iter().all(|v| v.is_finite()) {
                 guess = xk;
             }
-            let (a, b, d) = match self.model.backward_euler(&guess, &u, self.h) {
+            let (ef, a, b, d) = match self.model.backward_euler_factored(&guess, &u, self.h) {
                 Some(t) => t,
-                None => (MatA::identity(), MatB::zeros(), State::zeros()),
+                None => (
+                    EulerFactors::identity(),
+                    MatA::identity(),
+                    MatB::zeros(),
+                    State::zeros(),
+                ),
             };
+            self.euler[k] = ef;
             self.a_mats[k] = a;
-            self.b_mats[k] = b;
             self.d_vecs[k] = d;
             self.xbar[k + 1] = a * xk + b * u + d;
         }
