@@ -184,15 +184,13 @@ impl LowLevelMpc {
                     }
                 }
                 self.qp.g[i] = gi;
+                // Zipped slices of one length: no bounds checks, so the loop vectorises; each
+                // element still adds the four terms in the order lateral … speed.
                 let row = &mut self.qp.h[i * cn + i..i * cn + hi];
                 let (qa, qb, qc, qd) = (&qa[i..hi], &qb[i..hi], &qc[i..hi], &qd[i..hi]);
-                for (j, hj) in row.iter_mut().enumerate() {
-                    let mut v = *hj;
-                    v += w2[0] * qa[j];
-                    v += w2[1] * qb[j];
-                    v += w2[2] * qc[j];
-                    v += w2[3] * qd[j];
-                    *hj = v;
+                let terms = qa.iter().zip(qb).zip(qc).zip(qd);
+                for (hj, (((a, b), c), d)) in row.iter_mut().zip(terms) {
+                    *hj = *hj + w2[0] * a + w2[1] * b + w2[2] * c + w2[3] * d;
                 }
             }
         }
@@ -341,24 +339,24 @@ impl LowLevelMpc {
             let cu = ns + 3 * self.block_of[k - 1];
             let ck = self.cvec[k];
             // v ≤ v_hi, −v ≤ −v_lo
-            self.push_state_row(k, 0, hi, &[(ix::V, 1.0)], &[], v_hi - ck[ix::V]);
-            self.push_state_row(k, 1, hi, &[(ix::V, -1.0)], &[], ck[ix::V] - v_lo);
+            self.push_state_row_pair(
+                k,
+                0,
+                hi,
+                &[(ix::V, 1.0)],
+                &[],
+                v_hi - ck[ix::V],
+                ck[ix::V] - v_lo,
+            );
             // Powertrain (2.8) inside its saturation.
             let pt0 = -m.k_p * ck[ix::V] + m.k_i * ck[ix::EI];
-            self.push_state_row(
+            self.push_state_row_pair(
                 k,
                 2,
                 hi,
                 &[(ix::V, -m.k_p), (ix::EI, m.k_i)],
                 &[(cu + iu::VREF, m.k_p)],
                 pt_hi - pt0,
-            );
-            self.push_state_row(
-                k,
-                3,
-                hi,
-                &[(ix::V, m.k_p), (ix::EI, -m.k_i)],
-                &[(cu + iu::VREF, -m.k_p)],
                 pt_lo + pt0,
             );
             // Steering rate (2.10): |c_d − c| ≤ T_steer ċ_max. Only at the first step of each
@@ -367,20 +365,13 @@ impl LowLevelMpc {
             // condensed QP), so |c_d − c| shrinks step by step and the later rows of a block are
             // implied by its first (64 of the 80 rows with 8 blocks over 40 steps).
             if k - 1 == self.block_start[self.block_of[k - 1]] {
-                self.push_state_row(
+                self.push_state_row_pair(
                     k,
                     4,
                     hi,
                     &[(ix::C, -kappa)],
                     &[(cu + iu::CD, kappa)],
                     1.0 + kappa * ck[ix::C],
-                );
-                self.push_state_row(
-                    k,
-                    5,
-                    hi,
-                    &[(ix::C, kappa)],
-                    &[(cu + iu::CD, -kappa)],
                     1.0 - kappa * ck[ix::C],
                 );
             }
@@ -390,20 +381,13 @@ impl LowLevelMpc {
             let alat = self.p.max_lateral_accel_mps2;
             if vb * vb * m.max_curvature > alat {
                 let cmax = alat / (vb * vb);
-                self.push_state_row(
+                self.push_state_row_pair(
                     k,
                     6,
                     hi,
                     &[(ix::C, 1.0 / cmax)],
                     &[],
                     1.0 - ck[ix::C] / cmax,
-                );
-                self.push_state_row(
-                    k,
-                    7,
-                    hi,
-                    &[(ix::C, -1.0 / cmax)],
-                    &[],
                     1.0 + ck[ix::C] / cmax,
                 );
             }
@@ -504,19 +488,26 @@ impl LowLevelMpc {
         }
     }
 
-    /// A soft row `Σ coef·x_k[state] + Σ coef·z[col] − s_0 ≤ b` (b already net of `c_k`).
-    fn push_state_row(
+    /// The soft rows `±(Σ coef·x_k[state] + Σ coef·z[col]) − s_0 ≤ b_plus / b_minus` (b already
+    /// net of `c_k`), keyed `idx` and `idx + 1`: a limit from above and from below.
+    ///
+    /// The second row is the first negated instead of summed again with negated coefficients:
+    /// rounding is symmetric in sign, so `−(a + b) = (−a) + (−b)` exactly, and `0 − x` keeps a
+    /// zero `+0` as the sum from a zeroed row would; the same bits, half the work.
+    #[allow(clippy::too_many_arguments)]
+    fn push_state_row_pair(
         &mut self,
         k: usize,
         idx: usize,
         hi: usize,
         states: &[(usize, f64)],
         inputs: &[(usize, f64)],
-        b: f64,
+        b_plus: f64,
+        b_minus: f64,
     ) {
         let ns = self.ns();
-        let Some(r) = self.qp.push_row(0, hi, b) else {
-            self.row_overflow += 1;
+        let Some(r) = self.qp.push_row(0, hi, b_plus) else {
+            self.row_overflow += 2;
             return;
         };
         let cn = self.qp.cap_n();
@@ -527,6 +518,17 @@ impl LowLevelMpc {
         }
         row[0] = -1.0;
         self.qp.set_key(r, row_key(RowKind::State, k, idx));
+        let Some(r2) = self.qp.push_row(0, hi, b_minus) else {
+            self.row_overflow += 1;
+            return;
+        };
+        let (first, second) = self.qp.a.split_at_mut(r2 * cn);
+        let src = &first[r * cn + ns..r * cn + hi];
+        for (d, &v) in second[ns..hi].iter_mut().zip(src) {
+            *d = 0.0 - v;
+        }
+        second[0] = -1.0;
+        self.qp.set_key(r2, row_key(RowKind::State, k, idx + 1));
     }
 
     /// (4.9)–(4.14) for the footprint circle nearest the obstacle at the linearisation point.
