@@ -123,6 +123,20 @@ struct EvadePose {
 }
 
 impl EvadePose {
+    /// The truck's pose and curvature now (0 when the estimate's curvature is not finite).
+    fn now(inp: &SupervisorInput<'_>) -> Self {
+        EvadePose {
+            x: inp.x,
+            y: inp.y,
+            psi: inp.heading,
+            c: if inp.curvature.is_finite() {
+                inp.curvature
+            } else {
+                0.0
+            },
+        }
+    }
+
     /// The pose as a checked sample `s` metres along.
     fn sample(&self, s: f64) -> Sample {
         Sample::new(0.0, s, self.x, self.y, self.psi)
@@ -468,16 +482,7 @@ impl Supervisor {
         } else {
             1.0
         };
-        let mut held = EvadePose {
-            x: inp.x,
-            y: inp.y,
-            psi: inp.heading,
-            c: if inp.curvature.is_finite() {
-                inp.curvature
-            } else {
-                0.0
-            },
-        };
+        let mut held = EvadePose::now(inp);
         let s0 = if usable { path.s[i] } else { 0.0 };
         let mut s = 0.0;
         let mut s_prev = 0.0;
@@ -799,16 +804,7 @@ impl Supervisor {
         let look = self.p.evade_look_s;
         let steps = (look / SAMPLE_S).ceil() as usize;
         let mut min_c = f64::INFINITY;
-        let mut p = EvadePose {
-            x: inp.x,
-            y: inp.y,
-            psi: inp.heading,
-            c: if inp.curvature.is_finite() {
-                inp.curvature
-            } else {
-                0.0
-            },
-        };
+        let mut p = EvadePose::now(inp);
         let mut s_prev = 0.0;
         let b0 = self.bound_clearance(&p.sample(0.0));
         let mut b_min = f64::INFINITY;

@@ -331,56 +331,17 @@ fn a_crosser_predicted_to_run_into_the_truck_stops_it_before_the_conflict() {
 /// for a truck at 5 m/s on a straight path along y = 0 with one obstacle whose footprint
 /// clearance from the path is `clearance` m, 12 m ahead.
 fn path_verdict(clearance: f64) -> SupervisorReason {
-    let p = params();
-    let hw = p.vehicle.footprint().half_width_m;
+    let hw = params().vehicle.footprint().half_width_m;
     let r = 1.5;
-    let map = tests::map_of(&[(14.0, hw + clearance + r, r)]);
-    let mut msg: Box<PathMsg> = Box::default();
-    let start = Pose {
-        x: 0.0,
-        y: 0.0,
-        heading: 0.0,
-        speed: 5.0,
-    };
-    let goal = Pose { x: 80.0, ..start };
-    straight_path(&start, &goal, 5.0, 0.5, &mut msg);
-    let mut path = TrackedPath::default();
-    path.install(&msg);
-    let mut sup = Supervisor::new(&p);
-    let mut cmd = Actuation {
-        vref_mps: 5.0,
-        ..Default::default()
-    };
-    let inp = SupervisorInput {
-        x: 0.0,
-        y: 0.0,
-        heading: 0.0,
-        speed: 5.0,
-        curvature: 0.0,
-        prediction: &[],
-        mpc_step_s: 0.1,
-        path: &path,
-        map: &map,
-        tracks: &TrackList::default(),
-    };
-    sup.step(&inp, |_| {}, &mut cmd)
+    verdict_beside_path(0.0, (14.0, hw + clearance + r, r))
 }
 
-#[test]
-fn a_path_that_grazes_an_obstacle_triggers_it_and_one_with_room_does_not() {
-    assert_eq!(path_verdict(0.05), SupervisorReason::Static);
-    assert_eq!(path_verdict(-0.2), SupervisorReason::Static);
-    assert_eq!(path_verdict(0.3), SupervisorReason::None);
-    assert_eq!(path_verdict(1.0), SupervisorReason::None);
-}
-
-/// The verdict with no prediction for a truck at 5 m/s beside a straight path along y = 0,
-/// `y0` m to its left, heading along it, its command straight on (curvature 0), and one
-/// obstacle 14 m ahead at y = 4.4 m (as in [`path_verdict`]): in the truck's way at y0 = 4.4, with 1.6 m of room
-/// from the path.
-fn off_path_verdict(y0: f64) -> SupervisorReason {
+/// The verdict with no prediction for a truck at 5 m/s heading along a straight path along
+/// y = 0, `y0` m to its left, its command straight on (curvature 0), with one obstacle
+/// (x, y, radius).
+fn verdict_beside_path(y0: f64, obstacle: (f64, f64, f64)) -> SupervisorReason {
     let p = params();
-    let map = tests::map_of(&[(14.0, 4.4, 1.5)]);
+    let map = tests::map_of(&[obstacle]);
     let mut msg: Box<PathMsg> = Box::default();
     let start = Pose {
         x: 0.0,
@@ -410,6 +371,20 @@ fn off_path_verdict(y0: f64) -> SupervisorReason {
         tracks: &TrackList::default(),
     };
     sup.step(&inp, |_| {}, &mut cmd)
+}
+
+#[test]
+fn a_path_that_grazes_an_obstacle_triggers_it_and_one_with_room_does_not() {
+    assert_eq!(path_verdict(0.05), SupervisorReason::Static);
+    assert_eq!(path_verdict(-0.2), SupervisorReason::Static);
+    assert_eq!(path_verdict(0.3), SupervisorReason::None);
+    assert_eq!(path_verdict(1.0), SupervisorReason::None);
+}
+
+/// [`verdict_beside_path`] with the obstacle 14 m ahead at y = 4.4 m: in the truck's way at
+/// y0 = 4.4, with 1.6 m of room from the path.
+fn off_path_verdict(y0: f64) -> SupervisorReason {
+    verdict_beside_path(y0, (14.0, 4.4, 1.5))
 }
 
 #[test]
