@@ -42,7 +42,13 @@
 //! the larger clearance to the tracks (vRef ±`evade_speed_mps`, its curvature demand, mode
 //! [`ActuationMode::SupervisorEvade`]). It
 //! evades until the pose where the truck would stop is no longer threatened, then stops as
-//! above; when no evasion is clear it stands (counted in `evasion_blocked_ticks`).
+//! above; when no evasion is clear it stands (counted in `evasion_blocked_ticks`). An evasion
+//! that neither ends out of the tracks' way nor gets the truck, anywhere along it, to a stop
+//! out of their way (`Supervisor::escapes`: a track faster than the truck on its own line)
+//! only delays the hit: a standing truck begins one only with [`EVADE_BEGIN_S`] to go, and
+//! one under way is given up while the truck, stopping, would still stand [`EVADE_STAND_S`]
+//! before the track reaches it (a truck hit while moving, or after standing under 0.5 s, is
+//! at fault; the delay gains nothing when the track comes on anyway).
 //!
 //! # Memory allocation
 //! None after [`Supervisor::new`]: the trajectory and the nearby obstacles live in fixed-size
@@ -84,6 +90,19 @@ pub const EVADE_RELEASE_BUFFER_M: f64 = 0.5;
 /// Without an MPC prediction, a truck farther than this across its followed path is checked
 /// along its command held rather than along the path [m].
 pub const OFF_PATH_M: f64 = 1.0;
+/// An evasion that only delays a track's hit (see `Supervisor::escapes`) is given up while the
+/// truck can still stand this long before it [s] (twice the 0.5 s a standing truck needs for a
+/// hit not to be its fault).
+pub const EVADE_STAND_S: f64 = 1.0;
+/// A standing truck begins an evasion that only delays a track's hit only when the track is
+/// this far off [s] (the evasion must have time to help before it is given up).
+pub const EVADE_BEGIN_S: f64 = 2.0;
+/// Along an evasion, the points where `Supervisor::escapes` tries a stop are this far apart
+/// [s].
+pub const ESCAPE_STEP_S: f64 = 0.5;
+/// `Supervisor::escapes` follows an evasion this many look-aheads on (an evasion goes on for
+/// as long as its stop would be threatened and it stays clear, often longer than one).
+pub const ESCAPE_LOOKS: f64 = 2.0;
 /// … or with its heading this far from the path's [rad].
 pub const OFF_PATH_RAD: f64 = 0.35;
 
@@ -694,9 +713,26 @@ impl Supervisor {
                 break;
             }
         }
+        // An evasion that does not end out of the tracks' way (an odd tier) only delays the
+        // hit, and so does one under way that is no longer clear: it is driven only while the
+        // truck, stopping from it, would still stand [`EVADE_STAND_S`] before the track reaches
+        // where it stands; a standing truck begins one only with [`EVADE_BEGIN_S`] to go.
+        let t_stop = self.lag_s + v_signed.abs() / self.p.comfort_decel_mps2.min(self.max_decel);
+        let delay_ok = if self.evading != 0.0 {
+            t_threat >= t_stop + EVADE_STAND_S
+        } else {
+            t_threat >= EVADE_BEGIN_S
+        };
+        if !delay_ok && best_tier % 2 == 1 {
+            if let Some((dir, kappa, _)) = best {
+                if !self.escapes(inp, dir, kappa, v_signed) {
+                    best = None;
+                }
+            }
+        }
         // No clear evasion: one already under way goes on while it meets the track later than
         // stopping where the truck would stand does (the lesser harm).
-        if best.is_none() && self.evading != 0.0 {
+        if best.is_none() && self.evading != 0.0 && delay_ok {
             if let Some((dir, kappa, t_hit)) = later {
                 if t_hit > t_threat + 0.5 {
                     best = Some((dir, kappa, f64::NEG_INFINITY));
@@ -739,8 +775,22 @@ impl Supervisor {
     /// along the heading end: the controller may stop harder than the supervisor assumes);
     /// `None` when none does within the look-ahead. `buffer` is added to the margin.
     fn threatened(&self, inp: &SupervisorInput<'_>, v_signed: f64, buffer: f64) -> Option<f64> {
+        self.stop_threatened(inp.x, inp.y, inp.heading, v_signed, 0.0, buffer)
+    }
+
+    /// [`Self::threatened`] for a truck at `(x, y, heading)` moving at `v_signed` `t0` seconds
+    /// from now; the time is counted from `t0`.
+    fn stop_threatened(
+        &self,
+        x: f64,
+        y: f64,
+        heading: f64,
+        v_signed: f64,
+        t0: f64,
+        buffer: f64,
+    ) -> Option<f64> {
         let v = v_signed.abs();
-        let (sn, cs) = inp.heading.sin_cos();
+        let (sn, cs) = heading.sin_cos();
         let lo = self.p.comfort_decel_mps2.min(self.max_decel);
         let decels = [lo, 0.5 * (lo + self.max_decel), self.max_decel];
         let n_poses = if v < STANDING_MPS { 1 } else { decels.len() };
@@ -749,21 +799,50 @@ impl Supervisor {
             .iter()
             .filter_map(|&a| {
                 let d_stop = (v * self.lag_s + v * v / (2.0 * a)) * v_signed.signum();
-                let pose = Sample::new(
-                    0.0,
-                    0.0,
-                    inp.x + d_stop * cs,
-                    inp.y + d_stop * sn,
-                    inp.heading,
-                );
+                let pose = Sample::new(0.0, 0.0, x + d_stop * cs, y + d_stop * sn, heading);
                 (0..=steps).map(|k| k as f64 * SAMPLE_S).find(|&t| {
                     self.near
                         .iter()
                         .filter(|o| o.kind == SupervisorReason::Moving)
-                        .any(|o| Self::is_hit(self.clearance(&pose, t, o) - buffer, o.c0 - buffer))
+                        .any(|o| {
+                            Self::is_hit(self.clearance(&pose, t0 + t, o) - buffer, o.c0 - buffer)
+                        })
                 })
             })
             .reduce(f64::min)
+    }
+
+    /// Whether the evasion in direction `dir` with curvature demand `kappa` (driven as in
+    /// [`Self::evasion_clear`]) gets the truck, at one of its points [`ESCAPE_STEP_S`] apart,
+    /// to where a stop from there would stand out of every track's way (by
+    /// [`EVADE_RELEASE_BUFFER_M`], as the evasion is released) for a look-ahead. One that never
+    /// does only delays the hit: the track runs into the truck wherever it stops (a track
+    /// faster than the evasion on the truck's own line).
+    fn escapes(&self, inp: &SupervisorInput<'_>, dir: f64, kappa: f64, v_signed: f64) -> bool {
+        let v0 = if v_signed * dir > 0.0 {
+            v_signed.abs()
+        } else {
+            0.0
+        };
+        let steps = (ESCAPE_LOOKS * self.p.evade_look_s / SAMPLE_S).ceil() as usize;
+        let every = ((ESCAPE_STEP_S / SAMPLE_S).round() as usize).max(1);
+        let mut p = EvadePose::now(inp);
+        let mut s_prev = 0.0;
+        for k in 1..=steps {
+            let t = k as f64 * SAMPLE_S;
+            let s_now = self.evade_s(t, v0);
+            self.advance_evasion(&mut p, dir, kappa, s_now - s_prev, SAMPLE_S, t);
+            let v = (s_now - s_prev) / SAMPLE_S;
+            s_prev = s_now;
+            if k % every == 0
+                && self
+                    .stop_threatened(p.x, p.y, p.psi, dir * v, t, EVADE_RELEASE_BUFFER_M)
+                    .is_none()
+            {
+                return true;
+            }
+        }
+        false
     }
 
     /// Distance along an evasion `t` seconds in, from `v0` (in the evasion's direction, ≥ 0):

@@ -29,6 +29,10 @@ struct Run {
     modes_evade: u32,
     /// The true position at the end.
     final_x: f64,
+    /// When the footprint first touched an obstacle or track [s] (infinite: never).
+    t_contact: f64,
+    /// The last time before that the truck moved faster than 0.1 m/s [s].
+    t_last_moving: f64,
 }
 
 /// Closes the loop: the truck model of plant-sim (1 ms RK4 steps), a controller that commands
@@ -74,6 +78,8 @@ fn drive_straight_in(
         modes_stop: 0,
         modes_evade: 0,
         final_x: 0.0,
+        t_contact: f64::INFINITY,
+        t_last_moving: 0.0,
     };
     let ticks = (secs * 50.0) as usize;
     // The tracks at t = 0 (the truth moves them on from there).
@@ -127,9 +133,12 @@ fn drive_straight_in(
             curvature_demand: cmd.curvature_demand_1pm,
             powertrain: Powertrain::CruiseControl,
         };
-        for _ in 0..20 {
+        for i in 0..20 {
             s = model.rk4_step(&s, &u, 0.001);
-            let tt = t + 0.02;
+            let tt = t + 0.001 * (i + 1) as f64;
+            if s.v.abs() > 0.1 && run.t_contact.is_infinite() {
+                run.t_last_moving = tt;
+            }
             for o in map.obstacles() {
                 run.min_clearance = run
                     .min_clearance
@@ -143,6 +152,9 @@ fn drive_straight_in(
                 run.min_clearance = run
                     .min_clearance
                     .min(fp.circle_clearance(s.x, s.y, s.psi, ox, oy, tr.radius));
+            }
+            if run.min_clearance < 0.0 && run.t_contact.is_infinite() {
+                run.t_contact = tt;
             }
         }
     }
@@ -218,6 +230,55 @@ fn a_standing_truck_a_crosser_would_run_into_backs_out_of_its_way() {
     assert!(
         run.min_clearance < 0.0,
         "clearance {:.3}",
+        run.min_clearance
+    );
+}
+
+/// A 1.25 m track running head-on at 3.6 m/s (faster than any evasion) along a line 0.8 m to
+/// the left of the standing truck's, its front 18 m ahead of the truck's front bumper (field
+/// gen_20501_0270 of session 13's report campaign).
+fn head_on_faster_than_an_evasion(p: &config::Params) -> TrackList {
+    let mut tracks = crosser_from_the_left(p.vehicle.footprint().front_m + 19.25, 0.8, 3.6);
+    tracks.tracks[0].heading = std::f64::consts::PI;
+    tracks.tracks[0].radius = 1.25;
+    tracks
+}
+
+/// A lane 7 m wide behind and beside the truck, lined by 1.5 m obstacles 3 m apart: no arc
+/// gets out of it, only straight back or on.
+fn lane_behind() -> MapSnapshot {
+    let mut obstacles = Vec::new();
+    for k in 0..11 {
+        let x = 3.0 - 3.0 * k as f64;
+        obstacles.push((x, 3.5, 1.5));
+        obstacles.push((x, -3.5, 1.5));
+    }
+    tests::map_of(&obstacles)
+}
+
+#[test]
+fn an_evasion_that_only_delays_a_faster_track_is_given_up_while_the_truck_can_stand() {
+    // gen_20501_0270: the truck fled backwards along the track's line, the track kept closing,
+    // and the evasion ended in an emergency stop 0.1 s before the hit: at fault (a truck is
+    // not at fault only when it has stood 0.5 s). Fleeing only delays such a hit; the
+    // supervisor gives it up while the truck can still stand EVADE_STAND_S (1 s) before it.
+    let p = params();
+    let tracks = head_on_faster_than_an_evasion(&p);
+    let run = drive_straight_at(&p, &lane_behind(), &tracks, 0.0, 12.0);
+    assert!(run.t_contact.is_finite(), "no way out, yet no hit");
+    assert!(run.modes_evade > 0, "it did flee while the track was far");
+    let stood = run.t_contact - run.t_last_moving;
+    assert!(
+        stood >= 0.8,
+        "stood {stood:.2} s before the hit at {:.2} s",
+        run.t_contact
+    );
+    // In the open the same track is escaped: an arc takes the truck out of its line.
+    let run = drive_straight_at(&p, &MapSnapshot::default(), &tracks, 0.0, 12.0);
+    assert!(run.modes_evade > 0, "no evasion");
+    assert!(
+        run.min_clearance > 0.0,
+        "clearance {:.3} m",
         run.min_clearance
     );
 }
