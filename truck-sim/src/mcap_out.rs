@@ -20,6 +20,10 @@
 //! time (`wall/receipt_ns.bin`) in realtime runs; publish time is always the sim time. The
 //! Foxglove messages' own timestamps are on the log-time base, so the 3D panel's transforms
 //! line up in both.
+//!
+//! The channels ([`Ch`], [`channels`]) and the per-message encoding ([`Encoder`], into any
+//! [`Sink`]) are shared with the live server of `truck-sim run --foxglove` (`live`), so a
+//! message served live is the file's message byte for byte.
 
 use crate::runlog::{self, LogReader, RECEIPT_TOPICS};
 use config::Loaded;
@@ -72,9 +76,11 @@ pub struct Written {
 
 /// Log and publish time of one message [ns].
 #[derive(Debug, Clone, Copy)]
-struct Stamp {
-    log: u64,
-    publish: u64,
+pub struct Stamp {
+    /// Log time: sim time (lockstep) or the recorder's wall-clock receipt (realtime).
+    pub log: u64,
+    /// Publish time: the message's sim time.
+    pub publish: u64,
 }
 
 impl Stamp {
@@ -87,13 +93,174 @@ impl Stamp {
     }
 }
 
-/// The writer and its channels.
-struct Out {
-    w: mcap::Writer<BufWriter<File>>,
-    buf: Vec<u8>,
-    channels: Vec<ChannelCount>,
-    ids: Vec<u16>,
-    seq: Vec<u32>,
+/// The channels of `run.mcap` and of the live server (`truck-sim run --foxglove`), in the
+/// file's order: a channel's index here is its place in [`channels`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ch {
+    /// `/sensors`.
+    Sensors,
+    /// `/gps`.
+    Gps,
+    /// `/actuation`.
+    Actuation,
+    /// `/plan_request`.
+    PlanRequest,
+    /// `/path`.
+    Path,
+    /// `/controller_state`.
+    ControllerState,
+    /// `/truth`.
+    Truth,
+    /// `/can`.
+    Can,
+    /// `/controller_timing`.
+    ControllerTiming,
+    /// `/planner_timing`.
+    PlannerTiming,
+    /// `/plant_timing`.
+    PlantTiming,
+    /// `/tf`.
+    Tf,
+    /// `/scene/static`.
+    SceneStatic,
+    /// `/scene/map`.
+    SceneMap,
+    /// `/scene/tracks`.
+    SceneTracks,
+    /// `/scene/world`.
+    SceneWorld,
+    /// `/scene/path`.
+    ScenePath,
+}
+
+/// How many channels there are.
+pub const CHANNEL_COUNT: usize = 17;
+
+/// Topic, schema name and schema maker of every channel, in [`Ch`] order.
+type SchemaFn = fn(&str) -> Result<Vec<u8>, String>;
+const SPECS: [(Ch, &str, &str, SchemaFn); CHANNEL_COUNT] = [
+    (
+        Ch::Sensors,
+        "/sensors",
+        "truck.SensorFrame",
+        schema::<SensorFrameJson>,
+    ),
+    (
+        Ch::Gps,
+        "/gps",
+        "foxglove.LocationFix",
+        schema::<LocationFix>,
+    ),
+    (
+        Ch::Actuation,
+        "/actuation",
+        "truck.Actuation",
+        schema::<ActuationJson>,
+    ),
+    (
+        Ch::PlanRequest,
+        "/plan_request",
+        "truck.PlanRequest",
+        schema::<PlanRequestJson>,
+    ),
+    (Ch::Path, "/path", "truck.Path", schema::<PathJson>),
+    (
+        Ch::ControllerState,
+        "/controller_state",
+        "truck.ControllerState",
+        schema::<ControllerStateJson>,
+    ),
+    (Ch::Truth, "/truth", "truck.Truth", schema::<TruthJson>),
+    (Ch::Can, "/can", "truck.CanFrame", schema::<CanFrameJson>),
+    (
+        Ch::ControllerTiming,
+        "/controller_timing",
+        "truck.ControllerTiming",
+        schema::<ControllerTimingJson>,
+    ),
+    (
+        Ch::PlannerTiming,
+        "/planner_timing",
+        "truck.PlannerTiming",
+        schema::<PlannerTimingJson>,
+    ),
+    (
+        Ch::PlantTiming,
+        "/plant_timing",
+        "truck.PlantTiming",
+        schema::<PlantTimingJson>,
+    ),
+    (
+        Ch::Tf,
+        "/tf",
+        "foxglove.FrameTransform",
+        schema::<FrameTransform>,
+    ),
+    (
+        Ch::SceneStatic,
+        "/scene/static",
+        "foxglove.SceneUpdate",
+        schema::<SceneUpdate>,
+    ),
+    (
+        Ch::SceneMap,
+        "/scene/map",
+        "foxglove.SceneUpdate",
+        schema::<SceneUpdate>,
+    ),
+    (
+        Ch::SceneTracks,
+        "/scene/tracks",
+        "foxglove.SceneUpdate",
+        schema::<SceneUpdate>,
+    ),
+    (
+        Ch::SceneWorld,
+        "/scene/world",
+        "foxglove.SceneUpdate",
+        schema::<SceneUpdate>,
+    ),
+    (
+        Ch::ScenePath,
+        "/scene/path",
+        "foxglove.SceneUpdate",
+        schema::<SceneUpdate>,
+    ),
+];
+
+// The table is in `Ch` order, so `ch as usize` indexes it.
+const _: () = {
+    let mut i = 0;
+    while i < CHANNEL_COUNT {
+        assert!(SPECS[i].0 as usize == i);
+        i += 1;
+    }
+};
+
+/// One channel: its topic and its JSON schema (message encoding `json`, schema encoding
+/// `jsonschema`).
+#[derive(Debug, Clone)]
+pub struct Channel {
+    /// Topic.
+    pub topic: &'static str,
+    /// Schema name (`truck.*`, or Foxglove's `foxglove.*`).
+    pub schema_name: &'static str,
+    /// The JSON schema, as bytes of JSON text.
+    pub schema: Vec<u8>,
+}
+
+/// Every channel, in [`Ch`] order.
+pub fn channels() -> Result<Vec<Channel>, String> {
+    SPECS
+        .iter()
+        .map(|&(_, topic, schema_name, make)| {
+            Ok(Channel {
+                topic,
+                schema_name,
+                schema: make(schema_name)?,
+            })
+        })
+        .collect()
 }
 
 /// Drops the `null` alternative of nullable types and inlines nothing else: Foxglove's
@@ -116,56 +283,19 @@ fn single_types(v: &mut serde_json::Value) {
     }
 }
 
-impl Out {
-    /// Adds channel `topic` with the JSON schema of `S` named `name`; returns its index.
-    fn channel<S: JsonSchema>(&mut self, topic: &str, name: &str) -> Result<usize, String> {
-        let gen = schemars::generate::SchemaSettings::draft07()
-            .with(|s| s.inline_subschemas = true)
-            .into_generator();
-        let mut schema =
-            serde_json::to_value(gen.into_root_schema_for::<S>()).map_err(|e| e.to_string())?;
-        single_types(&mut schema);
-        if let Some(m) = schema.as_object_mut() {
-            m.insert("title".into(), name.into());
-        }
-        let data = serde_json::to_vec(&schema).map_err(|e| e.to_string())?;
-        let sid = self
-            .w
-            .add_schema(name, "jsonschema", &data)
-            .map_err(|e| e.to_string())?;
-        let cid = self
-            .w
-            .add_channel(sid, topic, "json", &BTreeMap::new())
-            .map_err(|e| e.to_string())?;
-        self.ids.push(cid);
-        self.seq.push(0);
-        self.channels.push(ChannelCount {
-            topic: topic.into(),
-            schema: name.into(),
-            messages: 0,
-        });
-        Ok(self.ids.len() - 1)
+/// The JSON schema of `S`, titled `name`.
+fn schema<S: JsonSchema>(name: &str) -> Result<Vec<u8>, String> {
+    let gen = schemars::generate::SchemaSettings::draft07()
+        .with(|s| s.inline_subschemas = true)
+        .into_generator();
+    let mut schema =
+        serde_json::to_value(gen.into_root_schema_for::<S>()).map_err(|e| e.to_string())?;
+    single_types(&mut schema);
+    if let Some(m) = schema.as_object_mut() {
+        m.insert("title".into(), name.into());
     }
-
-    /// Writes `msg` on channel `ch`.
-    fn put<T: Serialize>(&mut self, ch: usize, st: Stamp, msg: &T) -> Result<(), String> {
-        self.buf.clear();
-        serde_json::to_writer(&mut self.buf, msg).map_err(|e| e.to_string())?;
-        let header = MessageHeader {
-            channel_id: self.ids[ch],
-            sequence: self.seq[ch],
-            log_time: st.log,
-            publish_time: st.publish,
-        };
-        self.w
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|e| format!("writing {FILE}: {e}"))?;
-        self.seq[ch] = self.seq[ch].wrapping_add(1);
-        self.channels[ch].messages += 1;
-        Ok(())
-    }
+    serde_json::to_vec(&schema).map_err(|e| e.to_string())
 }
-
 /// The sim time a message refers to.
 trait SimTime {
     fn sim_ns(&self) -> u64;
@@ -262,7 +392,6 @@ where
 struct CanFeed {
     frames: Vec<(Stamp, ipc_types::can::CanFrame)>,
     i: usize,
-    ch: usize,
 }
 
 impl Feed for CanFeed {
@@ -271,7 +400,7 @@ impl Feed for CanFeed {
     }
     fn emit(&mut self, out: &mut Out) -> Result<(), String> {
         if let Some((st, f)) = self.frames.get(self.i) {
-            out.put(self.ch, *st, &CanFrameJson::new(st.publish, f))?;
+            out.enc.can_frame(f, *st, &mut out.file)?;
             self.i += 1;
         }
         Ok(())
@@ -477,6 +606,258 @@ fn world_scene(t: &Truth, st: Stamp) -> SceneUpdate {
     SceneUpdate::replace_all(st.log, entities)
 }
 
+/// Where encoded messages go: `run.mcap`, or the live server's clients (`live`).
+pub trait Sink {
+    /// Whether a message of `ch` is wanted now: the file wants every one, the live server those
+    /// of the channels a client subscribed to; the encoder skips the JSON of the others.
+    fn wants(&self, ch: Ch) -> bool;
+    /// Takes one message of `ch`: its JSON, as it goes into the file.
+    fn put(&mut self, ch: Ch, st: Stamp, json: &[u8]) -> Result<(), String>;
+}
+
+/// Turns the logged messages into the channels' messages: each logged message into its own
+/// channel's JSON and the Foxglove messages derived from it. `run.mcap` and the live server
+/// both go through it, so a live message is the file's message byte for byte.
+pub struct Encoder {
+    buf: Vec<u8>,
+    /// GPS position variance of the scenario [m²] (`/gps` covariance).
+    gps_var: f64,
+    /// The map version of the last `/scene/map`.
+    last_map: Option<u32>,
+}
+
+impl Encoder {
+    /// An encoder for a run of `loaded`.
+    pub fn new(loaded: &Loaded) -> Self {
+        Self {
+            buf: Vec::with_capacity(1 << 16),
+            gps_var: loaded.params.sensors.gps.position_std_m.powi(2),
+            last_map: None,
+        }
+    }
+
+    /// Gives `sink` the JSON of `msg()` on `ch`, if it wants it.
+    fn put<S: Sink + ?Sized, T: Serialize>(
+        &mut self,
+        sink: &mut S,
+        ch: Ch,
+        st: Stamp,
+        msg: impl FnOnce() -> T,
+    ) -> Result<(), String> {
+        if !sink.wants(ch) {
+            return Ok(());
+        }
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, &msg()).map_err(|e| e.to_string())?;
+        sink.put(ch, st, &self.buf)
+    }
+
+    /// `/scene/static` at `st`: map bounds, start, goal, the footprint.
+    pub fn static_scene<S: Sink + ?Sized>(
+        &mut self,
+        loaded: &Loaded,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::SceneStatic, st, || static_scene(loaded, st.log))
+    }
+
+    /// `/sensors`, and `/gps` when the frame has a fix.
+    pub fn sensors<S: Sink + ?Sized>(
+        &mut self,
+        f: &SensorFrame,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::Sensors, st, || SensorFrameJson::from(f))?;
+        if f.gps.valid {
+            let var = self.gps_var;
+            self.put(sink, Ch::Gps, st, || LocationFix {
+                timestamp: Time::from_ns(st.at(f.gps.t_ns)),
+                frame_id: "gps".into(),
+                latitude: f.gps.lat_deg,
+                longitude: f.gps.lon_deg,
+                altitude: 0.0,
+                position_covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 0.0],
+                position_covariance_type: 2,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// `/actuation`.
+    pub fn actuation<S: Sink + ?Sized>(
+        &mut self,
+        a: &ipc_types::Actuation,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::Actuation, st, || ActuationJson::from(a))
+    }
+
+    /// `/can`: one frame; the publish time is the candump stamp (the command's sim time, to
+    /// the microsecond).
+    pub fn can_frame<S: Sink + ?Sized>(
+        &mut self,
+        f: &ipc_types::can::CanFrame,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::Can, st, || CanFrameJson::new(st.publish, f))
+    }
+
+    /// `/plan_request`.
+    pub fn plan_request<S: Sink + ?Sized>(
+        &mut self,
+        r: &PlanRequest,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::PlanRequest, st, || PlanRequestJson::from(r))
+    }
+
+    /// `/path`, and `/scene/path` for a new path.
+    pub fn path<S: Sink + ?Sized>(
+        &mut self,
+        p: &PathMsg,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::Path, st, || PathJson::from(p))?;
+        if p.status == PathStatus::NewPath {
+            self.put(sink, Ch::ScenePath, st, || path_scene(p, st))?;
+        }
+        Ok(())
+    }
+
+    /// `/controller_state`, `/tf` (`truck_estimate`), `/scene/map` at a new map version and
+    /// `/scene/tracks`.
+    pub fn controller_state<S: Sink + ?Sized>(
+        &mut self,
+        s: &ControllerState,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::ControllerState, st, || {
+            ControllerStateJson::from(s)
+        })?;
+        let p = &s.estimate.pose;
+        self.put(sink, Ch::Tf, st, || {
+            transform(st, "truck_estimate", p.x, p.y, p.heading)
+        })?;
+        if self.last_map != Some(s.map.version) {
+            self.last_map = Some(s.map.version);
+            self.put(sink, Ch::SceneMap, st, || map_scene(s, st))?;
+        }
+        self.put(sink, Ch::SceneTracks, st, || tracks_scene(s, st))
+    }
+
+    /// `/truth`, `/tf` (`truck`) and `/scene/world`.
+    pub fn truth<S: Sink + ?Sized>(
+        &mut self,
+        t: &Truth,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::Truth, st, || TruthJson::from(t))?;
+        let k = &t.truck;
+        self.put(sink, Ch::Tf, st, || transform(st, "truck", k.x, k.y, k.psi))?;
+        self.put(sink, Ch::SceneWorld, st, || world_scene(t, st))
+    }
+
+    /// `/controller_timing`.
+    pub fn controller_timing<S: Sink + ?Sized>(
+        &mut self,
+        t: &ControllerTiming,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::ControllerTiming, st, || {
+            ControllerTimingJson::from(t)
+        })
+    }
+
+    /// `/planner_timing`.
+    pub fn planner_timing<S: Sink + ?Sized>(
+        &mut self,
+        t: &PlannerTiming,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::PlannerTiming, st, || PlannerTimingJson::from(t))
+    }
+
+    /// `/plant_timing`.
+    pub fn plant_timing<S: Sink + ?Sized>(
+        &mut self,
+        t: &PlantTiming,
+        st: Stamp,
+        sink: &mut S,
+    ) -> Result<(), String> {
+        self.put(sink, Ch::PlantTiming, st, || PlantTimingJson::from(t))
+    }
+}
+
+/// `run.mcap` as a [`Sink`].
+struct McapFile {
+    w: mcap::Writer<BufWriter<File>>,
+    /// The file's channel id of every [`Ch`].
+    ids: Vec<u16>,
+    seq: Vec<u32>,
+    channels: Vec<ChannelCount>,
+}
+
+impl McapFile {
+    /// Adds every channel (a schema record per channel; the writer keeps one of equal ones).
+    fn add_channels(&mut self, chans: &[Channel]) -> Result<(), String> {
+        for c in chans {
+            let sid = self
+                .w
+                .add_schema(c.schema_name, "jsonschema", &c.schema)
+                .map_err(|e| e.to_string())?;
+            let cid = self
+                .w
+                .add_channel(sid, c.topic, "json", &BTreeMap::new())
+                .map_err(|e| e.to_string())?;
+            self.ids.push(cid);
+            self.seq.push(0);
+            self.channels.push(ChannelCount {
+                topic: c.topic.into(),
+                schema: c.schema_name.into(),
+                messages: 0,
+            });
+        }
+        Ok(())
+    }
+}
+
+impl Sink for McapFile {
+    fn wants(&self, _: Ch) -> bool {
+        true
+    }
+    fn put(&mut self, ch: Ch, st: Stamp, json: &[u8]) -> Result<(), String> {
+        let i = ch as usize;
+        let header = MessageHeader {
+            channel_id: self.ids[i],
+            sequence: self.seq[i],
+            log_time: st.log,
+            publish_time: st.publish,
+        };
+        self.w
+            .write_to_known_channel(&header, json)
+            .map_err(|e| format!("writing {FILE}: {e}"))?;
+        self.seq[i] = self.seq[i].wrapping_add(1);
+        self.channels[i].messages += 1;
+        Ok(())
+    }
+}
+
+/// The encoder and the file, as the feeds write into them.
+struct Out {
+    enc: Encoder,
+    file: McapFile,
+}
+
 /// Writes `dir/run.mcap` from the run directory's logs (`log/`, `wall/`, `can.log`);
 /// `loaded` is the run's scenario (map bounds, goal, footprint, GPS σ).
 pub fn write(dir: &Path, loaded: &Loaded) -> Result<Written, String> {
@@ -534,11 +915,13 @@ pub fn write(dir: &Path, loaded: &Loaded) -> Result<Written, String> {
         .create(BufWriter::with_capacity(1 << 16, file))
         .map_err(|e| format!("{}: {e}", path.display()))?;
     let mut out = Out {
-        w,
-        buf: Vec::with_capacity(1 << 16),
-        channels: Vec::new(),
-        ids: Vec::new(),
-        seq: Vec::new(),
+        enc: Encoder::new(loaded),
+        file: McapFile {
+            w,
+            ids: Vec::new(),
+            seq: Vec::new(),
+            channels: Vec::new(),
+        },
     };
 
     let mut meta = BTreeMap::new();
@@ -562,156 +945,89 @@ pub fn write(dir: &Path, loaded: &Loaded) -> Result<Written, String> {
         "frames".to_string(),
         "map: local ENU frame of the scenario (x east, y north) [m]; truck, truck_estimate: rear axle, x forward".to_string(),
     );
-    out.w
+    out.file
+        .w
         .write_metadata(&Metadata {
             name: "run".into(),
             metadata: meta,
         })
         .map_err(|e| e.to_string())?;
 
-    let ch_sensors = out.channel::<SensorFrameJson>("/sensors", "truck.SensorFrame")?;
-    let ch_gps = out.channel::<LocationFix>("/gps", "foxglove.LocationFix")?;
-    let ch_act = out.channel::<ActuationJson>("/actuation", "truck.Actuation")?;
-    let ch_req = out.channel::<PlanRequestJson>("/plan_request", "truck.PlanRequest")?;
-    let ch_path = out.channel::<PathJson>("/path", "truck.Path")?;
-    let ch_state =
-        out.channel::<ControllerStateJson>("/controller_state", "truck.ControllerState")?;
-    let ch_truth = out.channel::<TruthJson>("/truth", "truck.Truth")?;
-    let ch_can = out.channel::<CanFrameJson>("/can", "truck.CanFrame")?;
-    let ch_ctl_t =
-        out.channel::<ControllerTimingJson>("/controller_timing", "truck.ControllerTiming")?;
-    let ch_plan_t = out.channel::<PlannerTimingJson>("/planner_timing", "truck.PlannerTiming")?;
-    let ch_plant_t = out.channel::<PlantTimingJson>("/plant_timing", "truck.PlantTiming")?;
-    let ch_tf = out.channel::<FrameTransform>("/tf", "foxglove.FrameTransform")?;
-    let ch_static = out.channel::<SceneUpdate>("/scene/static", "foxglove.SceneUpdate")?;
-    let ch_map = out.channel::<SceneUpdate>("/scene/map", "foxglove.SceneUpdate")?;
-    let ch_tracks = out.channel::<SceneUpdate>("/scene/tracks", "foxglove.SceneUpdate")?;
-    let ch_world = out.channel::<SceneUpdate>("/scene/world", "foxglove.SceneUpdate")?;
-    let ch_path_scene = out.channel::<SceneUpdate>("/scene/path", "foxglove.SceneUpdate")?;
+    out.file.add_channels(&channels()?)?;
 
-    let gps_var = loaded.params.sensors.gps.position_std_m.powi(2);
-    let mut last_map: Option<u32> = None;
     let mut feeds: Vec<Box<dyn Feed>> = vec![
         Box::new(LogFeed::new(
             dir,
             Topic::Sensors,
             take(Topic::Sensors),
-            move |f: &SensorFrame, st, out: &mut Out| {
-                out.put(ch_sensors, st, &SensorFrameJson::from(f))?;
-                if f.gps.valid {
-                    let fix = LocationFix {
-                        timestamp: Time::from_ns(st.at(f.gps.t_ns)),
-                        frame_id: "gps".into(),
-                        latitude: f.gps.lat_deg,
-                        longitude: f.gps.lon_deg,
-                        altitude: 0.0,
-                        position_covariance: [gps_var, 0.0, 0.0, 0.0, gps_var, 0.0, 0.0, 0.0, 0.0],
-                        position_covariance_type: 2,
-                    };
-                    out.put(ch_gps, st, &fix)?;
-                }
-                Ok(())
-            },
+            |f: &SensorFrame, st, out: &mut Out| out.enc.sensors(f, st, &mut out.file),
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::Actuation,
             act_receipts,
-            move |a: &ipc_types::Actuation, st, out: &mut Out| {
-                out.put(ch_act, st, &ActuationJson::from(a))
-            },
+            |a: &ipc_types::Actuation, st, out: &mut Out| out.enc.actuation(a, st, &mut out.file),
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::PlanRequest,
             take(Topic::PlanRequest),
-            move |r: &PlanRequest, st, out: &mut Out| {
-                out.put(ch_req, st, &PlanRequestJson::from(r))
-            },
+            |r: &PlanRequest, st, out: &mut Out| out.enc.plan_request(r, st, &mut out.file),
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::Path,
             take(Topic::Path),
-            move |p: &PathMsg, st, out: &mut Out| {
-                out.put(ch_path, st, &PathJson::from(p))?;
-                if p.status == PathStatus::NewPath {
-                    out.put(ch_path_scene, st, &path_scene(p, st))?;
-                }
-                Ok(())
-            },
+            |p: &PathMsg, st, out: &mut Out| out.enc.path(p, st, &mut out.file),
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::ControllerState,
             take(Topic::ControllerState),
-            move |s: &ControllerState, st, out: &mut Out| {
-                out.put(ch_state, st, &ControllerStateJson::from(s))?;
-                let p = &s.estimate.pose;
-                out.put(
-                    ch_tf,
-                    st,
-                    &transform(st, "truck_estimate", p.x, p.y, p.heading),
-                )?;
-                if last_map != Some(s.map.version) {
-                    last_map = Some(s.map.version);
-                    out.put(ch_map, st, &map_scene(s, st))?;
-                }
-                out.put(ch_tracks, st, &tracks_scene(s, st))
-            },
+            |s: &ControllerState, st, out: &mut Out| out.enc.controller_state(s, st, &mut out.file),
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::Truth,
             take(Topic::Truth),
-            move |t: &Truth, st, out: &mut Out| {
-                out.put(ch_truth, st, &TruthJson::from(t))?;
-                let k = &t.truck;
-                out.put(ch_tf, st, &transform(st, "truck", k.x, k.y, k.psi))?;
-                out.put(ch_world, st, &world_scene(t, st))
-            },
+            |t: &Truth, st, out: &mut Out| out.enc.truth(t, st, &mut out.file),
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::ControllerTiming,
             take(Topic::ControllerTiming),
-            move |t: &ControllerTiming, st, out: &mut Out| {
-                out.put(ch_ctl_t, st, &ControllerTimingJson::from(t))
+            |t: &ControllerTiming, st, out: &mut Out| {
+                out.enc.controller_timing(t, st, &mut out.file)
             },
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::PlannerTiming,
             take(Topic::PlannerTiming),
-            move |t: &PlannerTiming, st, out: &mut Out| {
-                out.put(ch_plan_t, st, &PlannerTimingJson::from(t))
-            },
+            |t: &PlannerTiming, st, out: &mut Out| out.enc.planner_timing(t, st, &mut out.file),
         )?),
         Box::new(LogFeed::new(
             dir,
             Topic::PlantTiming,
             take(Topic::PlantTiming),
-            move |t: &PlantTiming, st, out: &mut Out| {
-                out.put(ch_plant_t, st, &PlantTimingJson::from(t))
-            },
+            |t: &PlantTiming, st, out: &mut Out| out.enc.plant_timing(t, st, &mut out.file),
         )?),
         Box::new(CanFeed {
             frames: can_stamped,
             i: 0,
-            ch: ch_can,
         }),
     ];
 
     // The static scene at the first message's time, then every feed merged in log-time order
     // (ties in the order above: sensors before the command that answers them).
     let first = feeds.iter().filter_map(|f| f.next_log()).min().unwrap_or(0);
-    out.put(
-        ch_static,
+    out.enc.static_scene(
+        loaded,
         Stamp {
             log: first,
             publish: first,
         },
-        &static_scene(loaded, first),
+        &mut out.file,
     )?;
     while let Some(i) = (0..feeds.len())
         .filter_map(|i| feeds[i].next_log().map(|t| (t, i)))
@@ -721,13 +1037,14 @@ pub fn write(dir: &Path, loaded: &Loaded) -> Result<Written, String> {
         feeds[i].emit(&mut out)?;
     }
     drop(feeds);
-    out.w
+    out.file
+        .w
         .finish()
         .map_err(|e| format!("finishing {}: {e}", path.display()))?;
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     Ok(Written {
         bytes,
         wall_clock,
-        channels: out.channels,
+        channels: out.file.channels,
     })
 }
