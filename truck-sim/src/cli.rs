@@ -39,7 +39,7 @@ pub enum Command {
     /// time), DIR/run.mcap (every topic, for Foxglove and PlotJuggler), DIR/log/*.bin (every
     /// message, postcard, length-prefixed), DIR/wall/*.bin (the wall-clock timings),
     /// DIR/can.log (candump format: every CAN frame sent), DIR/scenario.toml (a copy) and each
-    /// process's stderr in DIR/*.stderr.log.
+    /// process's stderr in DIR/*.stderr.log. --foxglove serves run.mcap's channels live.
     #[command(
         verbatim_doc_comment,
         after_help = "\
@@ -47,7 +47,7 @@ Exit codes:
   0  the run completed (whatever its outcome)
   1  it was aborted (Ctrl-C or a process died)
   2  it could not start (bad arguments or scenario, no such --can interface, a binary
-     missing, ...)"
+     missing, a --foxglove ADDR that cannot be bound, ...)"
     )]
     Run(RunArgs),
     /// Runs the high-level planner once, offline
@@ -186,6 +186,23 @@ pub struct RunArgs {
         verbatim_doc_comment
     )]
     pub actuation: ActuationFrom,
+    /// Serve the run's channels live to Foxglove on ADDR [default: 127.0.0.1:8765]
+    ///
+    /// The channels of run.mcap (same topics, schemas and messages, same log time) over the
+    /// Foxglove WebSocket protocol: open ws://ADDR in Foxglove Studio (Open connection, Foxglove
+    /// WebSocket) to watch a --realtime run. The server runs in truck-sim beside the recorder
+    /// and never waits for a client: a client that reads too slowly loses messages (counted
+    /// in the run's last lines). Without ADDR, --foxglove must not stand right before
+    /// SCENARIO.toml (it would take it for ADDR). An ADDR that cannot be bound (in use, not
+    /// local) stops the run before it starts (exit 2).
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = crate::live::DEFAULT_ADDR,
+        verbatim_doc_comment
+    )]
+    pub foxglove: Option<String>,
     /// Do not write run.mcap and plots.svg (`truck-sim replay DIR` writes them later)
     ///
     /// The campaign runs each field with it and writes both only for the runs it keeps

@@ -17,6 +17,7 @@ mod campaign;
 mod cli;
 mod eval;
 mod generate;
+mod live;
 mod mcap_out;
 mod plots;
 mod replay;
@@ -25,6 +26,7 @@ mod runlog;
 use clap::{CommandFactory, Parser};
 use cli::{ActuationFrom, CheckArgs, PlanArgs, RunArgs};
 use eval::RunRecord;
+use mcap_out::Stamp;
 use serde::Serialize;
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
@@ -229,6 +231,8 @@ struct Recorder {
     can_bus: Option<Outbox<CanBusFrame>>,
     can_seq: u64,
     finished: bool,
+    /// `--foxglove`: the live server, handed a copy of every message taken.
+    live: Option<live::Live>,
     // Scratch slots for the big messages.
     frame: Box<SensorFrame>,
     path: Box<PathMsg>,
@@ -238,7 +242,13 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn new(bus: &Bus, run_dir: &Path, can: CanOutput, realtime: bool) -> Result<Self, String> {
+    fn new(
+        bus: &Bus,
+        run_dir: &Path,
+        can: CanOutput,
+        realtime: bool,
+        live: Option<live::Live>,
+    ) -> Result<Self, String> {
         let e = |e: ipc_types::bus::BusError| e.to_string();
         let dir = &run_dir.join("log");
         let wall = &run_dir.join(runlog::WALL_DIR);
@@ -286,6 +296,7 @@ impl Recorder {
             can,
             can_seq: 0,
             finished: false,
+            live,
             frame: Box::default(),
             path: Box::default(),
             request: Box::default(),
@@ -301,12 +312,16 @@ impl Recorder {
         let mut n = 0;
         while self.sensors.recv_into(&mut self.frame).map_err(gone)? {
             self.logs[0].write(&*self.frame).map_err(io)?;
-            self.receipt(Topic::Sensors).map_err(io)?;
+            let wall = self.receipt(Topic::Sensors).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                let st = stamp(wall, self.frame.header.sim_time_ns);
+                l.send(st, live::Msg::Sensors(Box::new(*self.frame)));
+            }
             n += 1;
         }
         while let Some(a) = self.actuation.try_recv().map_err(gone)? {
             self.logs[1].write(&a).map_err(io)?;
-            self.receipt(Topic::Actuation).map_err(io)?;
+            let wall = self.receipt(Topic::Actuation).map_err(io)?;
             self.rec.actuations += 1;
             self.rec.max_brake_demand = self.rec.max_brake_demand.max(a.brake_demand_mps2);
             // The CAN sender: encode, SocketCAN when there is an interface, candump log,
@@ -330,29 +345,48 @@ impl Recorder {
                 }
             }
             self.rec.can_frames = self.can.stats().frames;
+            if let Some(l) = &mut self.live {
+                l.send(stamp(wall, t), live::Msg::Actuation(a, frames));
+            }
             n += 1;
         }
         while self.requests.recv_into(&mut self.request).map_err(gone)? {
             self.logs[2].write(&*self.request).map_err(io)?;
-            self.receipt(Topic::PlanRequest).map_err(io)?;
+            let wall = self.receipt(Topic::PlanRequest).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                let st = stamp(wall, self.request.header.sim_time_ns);
+                l.send(st, live::Msg::PlanRequest(Box::new(*self.request)));
+            }
             self.rec.on_request(&self.request);
             n += 1;
         }
         while self.paths.recv_into(&mut self.path).map_err(gone)? {
             self.logs[3].write(&*self.path).map_err(io)?;
-            self.receipt(Topic::Path).map_err(io)?;
+            let wall = self.receipt(Topic::Path).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                let st = stamp(wall, self.path.header.sim_time_ns);
+                l.send(st, live::Msg::Path(Box::new(*self.path)));
+            }
             self.rec.on_path(&self.path);
             n += 1;
         }
         while self.states.recv_into(&mut self.state).map_err(gone)? {
             self.logs[4].write(&*self.state).map_err(io)?;
-            self.receipt(Topic::ControllerState).map_err(io)?;
+            let wall = self.receipt(Topic::ControllerState).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                let st = stamp(wall, self.state.header.sim_time_ns);
+                l.send(st, live::Msg::ControllerState(Box::new(*self.state)));
+            }
             self.rec.on_state(&self.state);
             n += 1;
         }
         while self.truth.recv_into(&mut self.truth_msg).map_err(gone)? {
             self.logs[5].write(&*self.truth_msg).map_err(io)?;
-            self.receipt(Topic::Truth).map_err(io)?;
+            let wall = self.receipt(Topic::Truth).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                let st = stamp(wall, self.truth_msg.header.sim_time_ns);
+                l.send(st, live::Msg::Truth(Box::new(*self.truth_msg)));
+            }
             self.rec.on_truth(&self.truth_msg);
             if self.truth_msg.outcome != Outcome::Running {
                 self.finished = true;
@@ -361,19 +395,34 @@ impl Recorder {
         }
         while let Some(t) = self.ctl_timing.try_recv().map_err(gone)? {
             self.wall_logs[0].write(&t).map_err(io)?;
-            self.receipt(Topic::ControllerTiming).map_err(io)?;
+            let wall = self.receipt(Topic::ControllerTiming).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                l.send(
+                    stamp(wall, t.header.sim_time_ns),
+                    live::Msg::ControllerTiming(t),
+                );
+            }
             self.rec.on_timing(&t);
             n += 1;
         }
         while let Some(t) = self.plan_timing.try_recv().map_err(gone)? {
             self.wall_logs[1].write(&t).map_err(io)?;
-            self.receipt(Topic::PlannerTiming).map_err(io)?;
+            let wall = self.receipt(Topic::PlannerTiming).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                l.send(
+                    stamp(wall, t.header.sim_time_ns),
+                    live::Msg::PlannerTiming(t),
+                );
+            }
             self.rec.on_planner_timing(&t);
             n += 1;
         }
         while let Some(t) = self.plant_timing.try_recv().map_err(gone)? {
             self.wall_logs[2].write(&t).map_err(io)?;
-            self.receipt(Topic::PlantTiming).map_err(io)?;
+            let wall = self.receipt(Topic::PlantTiming).map_err(io)?;
+            if let Some(l) = &mut self.live {
+                l.send(stamp(wall, t.header.sim_time_ns), live::Msg::PlantTiming(t));
+            }
             self.rec.on_plant_timing(&t);
             n += 1;
         }
@@ -381,8 +430,8 @@ impl Recorder {
     }
 
     /// Realtime: notes the wall-clock time the message of `topic` was taken (the log time of
-    /// `run.mcap`).
-    fn receipt(&mut self, topic: Topic) -> std::io::Result<()> {
+    /// `run.mcap`) and returns it; `None` in lockstep.
+    fn receipt(&mut self, topic: Topic) -> std::io::Result<Option<u64>> {
         if let Some(w) = &mut self.receipts {
             let ns = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -390,8 +439,9 @@ impl Recorder {
                 .unwrap_or(0);
             w.write_all(&[runlog::receipt_index(topic)])?;
             w.write_all(&ns.to_le_bytes())?;
+            return Ok(Some(ns));
         }
-        Ok(())
+        Ok(None)
     }
 
     fn flush(&mut self) {
@@ -401,6 +451,15 @@ impl Recorder {
         if let Some(w) = &mut self.receipts {
             let _ = w.flush();
         }
+    }
+}
+
+/// A message's log and publish time, as `run.mcap` gives it: the wall-clock receipt `wall`
+/// (realtime) or the sim time `sim_ns` (lockstep).
+fn stamp(wall: Option<u64>, sim_ns: u64) -> Stamp {
+    Stamp {
+        log: wall.unwrap_or(sim_ns),
+        publish: sim_ns,
     }
 }
 
@@ -527,6 +586,16 @@ fn run(args: &RunArgs) -> i32 {
             extra.push(i.clone());
         }
     }
+    // Before anything else starts: an address that cannot be bound ends it here.
+    let live = args.foxglove.as_deref().map(|addr| {
+        let l = live::Live::start(addr, &loaded, realtime).unwrap_or_else(|e| die(&e));
+        eprintln!(
+            "foxglove: serving {} channels on ws://{}",
+            mcap_out::CHANNEL_COUNT,
+            l.addr()
+        );
+        l
+    });
     let dir = args
         .out
         .clone()
@@ -556,7 +625,7 @@ fn run(args: &RunArgs) -> i32 {
     let bus = Bus::new(&run_id, "truck-sim").unwrap_or_else(|e| die(&e.to_string()));
     let can = CanOutput::new(iface.as_deref(), Some(&dir.join("can.log")))
         .unwrap_or_else(|e| die(&format!("CAN output: {e}")));
-    let mut recorder = Recorder::new(&bus, &dir, can, realtime).unwrap_or_else(|e| die(&e));
+    let mut recorder = Recorder::new(&bus, &dir, can, realtime, live).unwrap_or_else(|e| die(&e));
 
     let mut procs = Vec::new();
     for name in ["planner", "controller", "plant-sim"] {
@@ -669,6 +738,7 @@ fn run(args: &RunArgs) -> i32 {
     }
     let _ = recorder.drain();
     recorder.flush();
+    let live_stats = recorder.live.take().map(live::Live::finish);
 
     let report = eval::build_report(&loaded, &recorder.rec, realtime, abort.clone());
     let json = serde_json::to_string_pretty(&report).expect("report serializes");
@@ -698,6 +768,18 @@ fn run(args: &RunArgs) -> i32 {
         dir.display(),
         views
     );
+    if let Some(s) = live_stats {
+        let _ = writeln!(
+            stdout,
+            "  foxglove: {} client{}, {} messages sent, {} dropped ({} by the recorder's queue, {} for clients reading too slowly)",
+            s.clients,
+            if s.clients == 1 { "" } else { "s" },
+            s.sent,
+            s.queue_drops + s.client_drops,
+            s.queue_drops,
+            s.client_drops
+        );
+    }
     if abort.is_some() {
         1
     } else {
