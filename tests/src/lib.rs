@@ -6,6 +6,28 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
+/// Every channel of `run.mcap` and its schema, as `truck-sim run --foxglove` advertises them
+/// too: the tests fail on one more or one fewer, so a new channel cannot go unchecked.
+pub const MCAP_CHANNELS: [(&str, &str); 17] = [
+    ("/sensors", "truck.SensorFrame"),
+    ("/gps", "foxglove.LocationFix"),
+    ("/actuation", "truck.Actuation"),
+    ("/plan_request", "truck.PlanRequest"),
+    ("/path", "truck.Path"),
+    ("/controller_state", "truck.ControllerState"),
+    ("/truth", "truck.Truth"),
+    ("/can", "truck.CanFrame"),
+    ("/controller_timing", "truck.ControllerTiming"),
+    ("/planner_timing", "truck.PlannerTiming"),
+    ("/plant_timing", "truck.PlantTiming"),
+    ("/tf", "foxglove.FrameTransform"),
+    ("/scene/static", "foxglove.SceneUpdate"),
+    ("/scene/map", "foxglove.SceneUpdate"),
+    ("/scene/tracks", "foxglove.SceneUpdate"),
+    ("/scene/world", "foxglove.SceneUpdate"),
+    ("/scene/path", "foxglove.SceneUpdate"),
+];
+
 /// The repository root.
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")

@@ -12,28 +12,6 @@ use std::path::Path;
 use std::time::Duration;
 use tests::*;
 
-/// Every channel of `run.mcap` and its schema: the test fails on one more or one fewer, so a
-/// new channel cannot go unchecked.
-const CHANNELS: [(&str, &str); 17] = [
-    ("/sensors", "truck.SensorFrame"),
-    ("/gps", "foxglove.LocationFix"),
-    ("/actuation", "truck.Actuation"),
-    ("/plan_request", "truck.PlanRequest"),
-    ("/path", "truck.Path"),
-    ("/controller_state", "truck.ControllerState"),
-    ("/truth", "truck.Truth"),
-    ("/can", "truck.CanFrame"),
-    ("/controller_timing", "truck.ControllerTiming"),
-    ("/planner_timing", "truck.PlannerTiming"),
-    ("/plant_timing", "truck.PlantTiming"),
-    ("/tf", "foxglove.FrameTransform"),
-    ("/scene/static", "foxglove.SceneUpdate"),
-    ("/scene/map", "foxglove.SceneUpdate"),
-    ("/scene/tracks", "foxglove.SceneUpdate"),
-    ("/scene/world", "foxglove.SceneUpdate"),
-    ("/scene/path", "foxglove.SceneUpdate"),
-];
-
 /// One message of the file.
 struct Msg {
     log_time: u64,
@@ -87,7 +65,7 @@ fn read_mcap(dir: &Path) -> BTreeMap<String, Vec<Msg>> {
         })
         .collect();
     topics.sort();
-    let mut want: Vec<(String, String)> = CHANNELS
+    let mut want: Vec<(String, String)> = MCAP_CHANNELS
         .iter()
         .map(|(t, s)| (t.to_string(), s.to_string()))
         .collect();
