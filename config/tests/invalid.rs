@@ -92,10 +92,10 @@ fn scenario_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
 #[test]
 fn every_shipped_scenario_is_valid() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
-    // The 31 shipped scenarios, the 5 known failures and the 3 evasion scenarios (README,
+    // The 32 shipped scenarios, the 5 known failures and the 3 evasion scenarios (README,
     // "Scenarios and parameters"; known_failures/README.md), each loaded. Exact counts: a file that stops being found, or
     // a new one, changes them (update them when a scenario is added or moved).
-    for (sub, n) in [("", 31), ("known_failures", 5), ("evasion", 3)] {
+    for (sub, n) in [("", 32), ("known_failures", 5), ("evasion", 3)] {
         let files = scenario_files(&dir.join(sub));
         for p in &files {
             config::load_scenario(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));

@@ -426,7 +426,10 @@ impl HighLevelPlanner {
         // keeps the acceptance clearance at the goal.
         let mut set = self.search_set;
         let p0 = (start.x, start.y, start.heading);
-        for f in [1.0, 0.5, 0.25, 0.0] {
+        let factors = [1.0, 0.5, 0.25, 0.0];
+        let mut fi = 0;
+        for (i, &f) in factors.iter().enumerate() {
+            fi = i;
             set.margin = self.search_set.margin * f;
             set.bound_margin = self.search_set.bound_margin * f;
             let free = |x: f64, y: f64, psi: f64| {
@@ -476,18 +479,31 @@ impl HighLevelPlanner {
                 speed: start.speed,
                 hold,
             };
-            let found = match self.astar.search(
-                p0,
-                start_dir,
-                Some(steer),
-                (goal.x, goal.y, goal.heading),
-                obstacles,
-                &self.cover,
-                &set,
-                deadline,
-            ) {
-                Ok(f) => f,
-                Err(e) => return best.ok_or(e),
+            // A start free by the margin from which no primitive is (the truck stands wedged
+            // between obstacles, each a little under the margin from the way it would move:
+            // report field gen_21001_0343, session 14) searches again with the next smaller
+            // margin, as a start inside the margin does above.
+            let found = loop {
+                match self.astar.search(
+                    p0,
+                    start_dir,
+                    Some(steer),
+                    (goal.x, goal.y, goal.heading),
+                    obstacles,
+                    &self.cover,
+                    &set,
+                    deadline,
+                ) {
+                    Ok(f) => break f,
+                    Err(SearchError::StartWedged) if fi + 1 < factors.len() => {
+                        fi += 1;
+                        set.margin = self.search_set.margin * factors[fi];
+                        set.bound_margin = set
+                            .bound_margin
+                            .min(self.search_set.bound_margin * factors[fi]);
+                    }
+                    Err(e) => return best.ok_or(e),
+                }
             };
             // Shortcuts (Dubins arcs of curvature at most 1 / radius) may start once the
             // steering can reach any of their curvatures from the truck's.

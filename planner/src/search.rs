@@ -169,6 +169,9 @@ pub enum SearchError {
     GoalBlocked,
     /// Open list exhausted or expansion limit reached.
     NotFound,
+    /// The start pose is free but no primitive leaves it: the truck stands wedged closer to
+    /// obstacles than the margin on every side it could move to.
+    StartWedged,
     /// Wall-clock deadline passed.
     OutOfTime,
 }
@@ -758,6 +761,7 @@ impl HybridAStar {
                     ramp_segments,
                 })
             }
+            None if self.nodes.len() == 1 => Err(SearchError::StartWedged),
             None => Err(SearchError::NotFound),
         }
     }

@@ -1078,3 +1078,24 @@ fn a_truck_standing_just_past_its_goal_near_the_map_edge_backs_onto_it() {
         assert!(wrap_angle(p.heading - start.heading).abs() < 1e-9);
     }
 }
+
+#[test]
+fn a_truck_wedged_closer_than_the_margin_on_every_side_it_could_move_still_gets_a_path() {
+    // Report field gen_21001_0343 (scenarios/wedged_between_obstacles.toml) where the truck
+    // stopped: its pose keeps the 1 m margin, but the first step of every search primitive,
+    // forward or back, comes inside it. Before: the search expanded the start alone and every
+    // re-plan got `no_path`. Now it searches again with a smaller margin.
+    let l = load("wedged_between_obstacles");
+    let mut s = l.scenario.clone();
+    s.start.x = 113.23;
+    s.start.y = -24.80;
+    s.start.heading = 2.988;
+    s.start.speed = 0.0;
+    let res = plan_offline(&s, &l.params).unwrap();
+    assert_eq!(res.report.status, PathStatus::NewPath, "{:?}", res.report);
+    assert!(
+        res.report.min_clearance >= l.params.planner.accept_clearance_m - 1e-9,
+        "clearance {:.3}",
+        res.report.min_clearance
+    );
+}

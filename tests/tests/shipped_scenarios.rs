@@ -7,7 +7,7 @@
 use tests::*;
 
 /// The `*.toml` files of `scenarios/` (README, "Scenarios and parameters").
-const SHIPPED_SCENARIOS: usize = 31;
+const SHIPPED_SCENARIOS: usize = 32;
 
 #[test]
 fn every_shipped_scenario_ends_as_intended_without_collision_or_supervisor_stop() {

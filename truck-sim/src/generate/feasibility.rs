@@ -78,6 +78,7 @@ impl Feasibility {
             SearchError::StartBlocked => "the start pose is blocked",
             SearchError::GoalBlocked => "the goal pose is blocked",
             SearchError::NotFound => "no path",
+            SearchError::StartWedged => "no way out of the start pose",
             SearchError::OutOfTime => "undecided (out of time)",
         };
         match self
