@@ -21,8 +21,11 @@ use crate::supervisor::{Supervisor, SupervisorInput};
 use config::{ControllerKind, Loaded, Params};
 use ipc_types::{
     Actuation, ActuationMode, ControllerState, EgoEstimate, Header, PathMsg, PathStatus,
-    PlanRequest, Pose, ReplanReason, SensorFrame, Source, SupervisorReason,
+    PlanRequest, Pose, ReplanReason, SensorFrame, Source, SupervisorReason, MAX_PREDICTION_POINTS,
 };
+
+// Every MPC prediction (horizon + 1 points) fits the published state's.
+const _: () = assert!(config::mpc::MAX_MPC_HORIZON < MAX_PREDICTION_POINTS);
 
 /// Before its first plan, a standing truck waits (at most the map's confirmation age) for the
 /// static candidates within this distance to be confirmed on the map [m]: a first plan over an
@@ -594,5 +597,24 @@ impl ControllerCore {
         st.mpc_methods = self.mpc_methods;
         st.map = self.est.map;
         st.supervisor = *self.supervisor.state();
+        // The prediction the supervisor checked this tick (`supervise`): the MPC's, when it
+        // drove and solved this tick; `predicted_len` is 0 after a tick it did not solve.
+        let pred = &mut st.prediction;
+        match &self.mpc {
+            Some((_, mout)) if self.mpc_engaged && mout.predicted_len > 0 => {
+                let n = mout.predicted_len.min(MAX_PREDICTION_POINTS);
+                for (to, p) in pred.points[..n].iter_mut().zip(&mout.predicted[..n]) {
+                    *to = Pose {
+                        x: p.x,
+                        y: p.y,
+                        heading: p.heading,
+                        speed: p.speed,
+                    };
+                }
+                pred.count = n as u32;
+                pred.step_s = self.params.controller.mpc.sample_time_s;
+            }
+            _ => pred.clear(),
+        }
     }
 }

@@ -6,7 +6,8 @@
 //! - [`Actuation`]: controller → plant-sim and the CAN side, one per tick.
 //! - [`PlanRequest`]: controller → planner, when the controller asks for a (re)plan.
 //! - [`PathMsg`]: planner → controller, exactly one answer to every request.
-//! - [`ControllerState`]: controller → evaluation, one per tick (estimate, map, tracks).
+//! - [`ControllerState`]: controller → evaluation, one per tick (estimate, map, tracks, the
+//!   MPC's prediction).
 //! - [`Truth`]: plant-sim → evaluation only; the controller and the planner never read it.
 //! - [`ControllerTiming`] / [`PlannerTiming`] / [`PlantTiming`]: wall-clock diagnostics, kept
 //!   out of the deterministic message log.
@@ -17,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 
 /// Protocol version written in every [`Header`]; bumped when a message layout changes.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Inertial samples per [`SensorFrame`] (IMU at 100 Hz against a 50 Hz tick needs 2).
 pub const MAX_IMU_PER_FRAME: usize = 8;
 /// Wheel-speed samples per [`SensorFrame`].
@@ -34,6 +35,9 @@ pub const MAX_TRACKS: usize = 16;
 pub const MAX_PATH_POINTS: usize = 512;
 /// Obstacles (static and moving) in the plant's world.
 pub const MAX_WORLD_OBSTACLES: usize = 64;
+/// Points of the MPC's predicted trajectory in a [`ControllerState`]: the longest horizon the
+/// MPC accepts (`config::mpc::MAX_MPC_HORIZON`, 60 steps) plus step 0.
+pub const MAX_PREDICTION_POINTS: usize = 61;
 
 /// A truck at most this fast counts as standing still for the at-fault rule [m/s].
 pub const STANDSTILL_SPEED_MPS: f64 = 0.1;
@@ -585,6 +589,105 @@ pub struct ControllerState {
     pub map: MapSnapshot,
     /// The safety supervisor this tick.
     pub supervisor: SupervisorState,
+    /// The MPC's predicted trajectory of this tick (empty when the MPC did not solve it).
+    pub prediction: MpcPrediction,
+}
+
+/// The MPC's predicted trajectory of one tick (4.3): point `k` is the predicted state `k`
+/// MPC steps after the tick (point 0: the state the MPC started from), in the map frame.
+///
+/// Empty (`count` 0) on a tick the MPC did not solve: the pure-pursuit baseline, holding for a
+/// path, a failed solve (fallback or controlled stop without a solution).
+///
+/// The log (postcard) holds `step_s` and the valid points only; entries past `count` are
+/// neither written nor read, and read back as zeros.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct MpcPrediction {
+    /// Time between two points: the MPC's sample time [s] (0 when empty).
+    pub step_s: f64,
+    /// Valid entries in `points`.
+    pub count: u32,
+    /// The predicted poses and speeds; entries past `count` are unspecified.
+    pub points: [Pose; MAX_PREDICTION_POINTS],
+}
+
+impl Default for MpcPrediction {
+    fn default() -> Self {
+        Self {
+            step_s: 0.0,
+            count: 0,
+            points: [Pose::default(); MAX_PREDICTION_POINTS],
+        }
+    }
+}
+
+impl MpcPrediction {
+    /// The valid points.
+    pub fn points(&self) -> &[Pose] {
+        &self.points[..(self.count as usize).min(MAX_PREDICTION_POINTS)]
+    }
+    /// Empties it.
+    pub fn clear(&mut self) {
+        self.step_s = 0.0;
+        self.count = 0;
+    }
+}
+
+impl Serialize for MpcPrediction {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = s.serialize_struct("MpcPrediction", 2)?;
+        st.serialize_field("step_s", &self.step_s)?;
+        st.serialize_field("points", self.points())?;
+        st.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for MpcPrediction {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        /// The valid points as a sequence, into the fixed array (no heap).
+        struct Points([Pose; MAX_PREDICTION_POINTS], u32);
+        impl<'de> Deserialize<'de> for Points {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                struct V;
+                impl<'de> serde::de::Visitor<'de> for V {
+                    type Value = Points;
+                    fn expecting(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+                        write!(f, "at most {MAX_PREDICTION_POINTS} predicted points")
+                    }
+                    fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                        self,
+                        mut seq: A,
+                    ) -> Result<Points, A::Error> {
+                        let mut p = Points([Pose::default(); MAX_PREDICTION_POINTS], 0);
+                        while let Some(q) = seq.next_element::<Pose>()? {
+                            let i = p.1 as usize;
+                            if i == MAX_PREDICTION_POINTS {
+                                return Err(serde::de::Error::invalid_length(i + 1, &self));
+                            }
+                            p.0[i] = q;
+                            p.1 += 1;
+                        }
+                        Ok(p)
+                    }
+                }
+                d.deserialize_seq(V)
+            }
+        }
+        #[derive(Deserialize)]
+        #[serde(rename = "MpcPrediction")]
+        struct Wire {
+            step_s: f64,
+            points: Points,
+        }
+        let w = Wire::deserialize(d)?;
+        Ok(Self {
+            step_s: w.step_s,
+            count: w.points.1,
+            points: w.points.0,
+        })
+    }
 }
 
 /// Why the safety supervisor stopped the truck: the kind of the first predicted hit.
@@ -922,5 +1025,44 @@ mod tests {
         let back: SensorFrame = postcard::from_bytes(&bytes).unwrap();
         assert_eq!(back, f);
         assert_eq!(back.radar.detections().len(), 1);
+    }
+
+    #[test]
+    fn a_prediction_logs_its_valid_points_only() {
+        let mut s = ControllerState::default();
+        let empty = postcard::to_stdvec(&s).unwrap();
+        s.prediction.step_s = 0.2;
+        s.prediction.count = 3;
+        for (k, p) in s.prediction.points.iter_mut().enumerate() {
+            *p = Pose {
+                x: k as f64,
+                y: -(k as f64),
+                heading: 0.1 * k as f64,
+                speed: 2.0,
+            };
+        }
+        let bytes = postcard::to_stdvec(&s).unwrap();
+        // Three points of four f64, the step's f64 was there (0.0) already.
+        assert_eq!(bytes.len(), empty.len() + 3 * 32);
+        let back: ControllerState = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(back.prediction.step_s, 0.2);
+        assert_eq!(back.prediction.points(), &s.prediction.points[..3]);
+        // Past `count`: not logged, read back as zeros.
+        assert_eq!(back.prediction.points[3], Pose::default());
+        let full = MpcPrediction {
+            step_s: 0.2,
+            count: MAX_PREDICTION_POINTS as u32,
+            points: s.prediction.points,
+        };
+        let back: MpcPrediction =
+            postcard::from_bytes(&postcard::to_stdvec(&full).unwrap()).unwrap();
+        assert_eq!(back, full);
+        // More points than fit: an error, not a panic.
+        let too_many = postcard::to_stdvec(&(
+            0.2f64,
+            [Pose::default(); MAX_PREDICTION_POINTS + 1].as_slice(),
+        ))
+        .unwrap();
+        assert!(postcard::from_bytes::<MpcPrediction>(&too_many).is_err());
     }
 }
