@@ -33,6 +33,7 @@ CHANNELS = {
     "/scene/tracks": "foxglove.SceneUpdate",
     "/scene/world": "foxglove.SceneUpdate",
     "/scene/path": "foxglove.SceneUpdate",
+    "/mpc/prediction": "foxglove.SceneUpdate",
 }
 
 # Channel -> the postcard log with one record per message.

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 /// Every channel of `run.mcap` and its schema, as `truck-sim run --foxglove` advertises them
 /// too: the tests fail on one more or one fewer, so a new channel cannot go unchecked.
-pub const MCAP_CHANNELS: [(&str, &str); 17] = [
+pub const MCAP_CHANNELS: [(&str, &str); 18] = [
     ("/sensors", "truck.SensorFrame"),
     ("/gps", "foxglove.LocationFix"),
     ("/actuation", "truck.Actuation"),
@@ -26,6 +26,7 @@ pub const MCAP_CHANNELS: [(&str, &str); 17] = [
     ("/scene/tracks", "foxglove.SceneUpdate"),
     ("/scene/world", "foxglove.SceneUpdate"),
     ("/scene/path", "foxglove.SceneUpdate"),
+    ("/mpc/prediction", "foxglove.SceneUpdate"),
 ];
 
 /// The repository root.

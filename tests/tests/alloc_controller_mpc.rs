@@ -33,6 +33,8 @@ struct Tally {
     solved: u64,
     /// Ticks the MPC drove (solved, fallback or stop).
     mpc_ticks: u64,
+    /// Ticks whose published state carries a prediction.
+    predicted: u64,
     /// Ticks with a moving-obstacle method engaged.
     method_ticks: u64,
     /// Ticks whose map held at least one static obstacle.
@@ -63,6 +65,29 @@ fn lap(seed: u64, t: &mut Tally) {
             core.step(&frame, &mut out);
         });
         t.ticks += 1;
+        // The published state's prediction is the MPC's of this tick, empty without one.
+        let p = &out.state.prediction;
+        let want = core
+            .mpc_output()
+            .map_or(&[][..], |m| &m.predicted[..m.predicted_len]);
+        assert_eq!(p.count as usize, want.len(), "tick {}", out.state.tick);
+        for (a, b) in p.points().iter().zip(want) {
+            assert_eq!(
+                (a.x, a.y, a.heading, a.speed),
+                (b.x, b.y, b.heading, b.speed)
+            );
+        }
+        if let Some(q) = p.points().first() {
+            t.predicted += 1;
+            assert_eq!(p.step_s, loaded.params.controller.mpc.sample_time_s);
+            // Step 0 is now: the estimate the MPC started from.
+            let e = &out.state.estimate.pose;
+            assert!(
+                (q.x - e.x).abs() < 1e-6 && (q.y - e.y).abs() < 1e-6,
+                "tick {}: {q:?} against {e:?}",
+                out.state.tick
+            );
+        }
         if let Some(m) = core.mpc_output() {
             t.mpc_ticks += 1;
             t.solved += u64::from(m.status == MpcStatus::Solved);
@@ -125,4 +150,5 @@ fn the_controller_tick_with_the_mpc_allocates_nothing_and_the_mpc_solves() {
     assert!(t.mapped_ticks * 2 > t.ticks, "{t:?}");
     assert!(t.method_ticks > 100, "{t:?}");
     assert!(t.new_paths > t.laps, "no re-plan: {t:?}");
+    assert!(t.predicted >= t.solved, "{t:?}");
 }

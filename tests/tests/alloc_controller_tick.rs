@@ -38,6 +38,7 @@ fn ticks_allocate_nothing(kind: config::ControllerKind) {
     let ticks = 10_000 + warm;
     let mut counted = 0u64;
     let mut requests = 0;
+    let mut predicted = 0u64;
     for k in 0..ticks {
         let a0 = allocations();
         core.step(&frame, &mut out);
@@ -56,9 +57,15 @@ fn ticks_allocate_nothing(kind: config::ControllerKind) {
         } else if k >= warm {
             counted += allocations() - a0;
         }
+        predicted += u64::from(out.state.prediction.count > 0);
         plant.advance(Some(&out.actuation), &mut frame);
     }
     assert!(requests >= 1);
+    // The published state carries the MPC's prediction, and only the MPC's.
+    match kind {
+        config::ControllerKind::Mpc => assert!(predicted * 2 > ticks, "{predicted} of {ticks}"),
+        config::ControllerKind::PurePursuit => assert_eq!(predicted, 0),
+    }
     assert_eq!(
         counted, 0,
         "{kind:?}: the controller tick allocated {counted} times in 10 000 ticks"

@@ -259,7 +259,7 @@ fn a_client_subscribes_to_one_channel_of_a_realtime_run_and_gets_run_mcaps_bytes
     };
     assert!(status.success(), "{status}: {out}");
     assert!(
-        out.contains(&format!("foxglove: serving 17 channels on ws://{addr}")),
+        out.contains(&format!("foxglove: serving 18 channels on ws://{addr}")),
         "{out}"
     );
     assert!(out.contains("foxglove: 1 client, "), "{out}");

@@ -2,7 +2,8 @@
 //! processes: `run.mcap` read back with the `mcap` crate holds every channel, each logged topic
 //! with as many messages as its postcard log and their times (sim time in lockstep, the
 //! recorder's wall-clock receipt in realtime), the derived Foxglove channels with the counts
-//! their sources imply; a replay of the run directory writes the same two files byte for byte.
+//! their sources imply (`/mpc/prediction`: one per controller state with a prediction, the
+//! logged points); a replay of the run directory writes the same two files byte for byte.
 use ipc_types::{
     Actuation, ControllerState, ControllerTiming, PathMsg, PathStatus, PlanRequest, PlannerTiming,
     PlantTiming, SensorFrame, Truth,
@@ -201,6 +202,7 @@ fn check_run(dir: &Path, realtime: bool) {
         .count();
     assert!(new_paths > 0);
     assert_eq!(n("/scene/path"), new_paths);
+    check_prediction(&by, &states, realtime);
     let mut versions: Vec<u32> = states.iter().map(|s| s.map.version).collect();
     versions.dedup();
     assert_eq!(n("/scene/map"), versions.len());
@@ -217,6 +219,74 @@ fn check_run(dir: &Path, realtime: bool) {
             "{frames:?}"
         );
     }
+}
+
+/// `/mpc/prediction`: one message per controller state with a prediction, at its times, each a
+/// line strip in `map` through the logged points; the first one's content against its state.
+fn check_prediction(by: &BTreeMap<String, Vec<Msg>>, states: &[ControllerState], realtime: bool) {
+    let with: Vec<&ControllerState> = states.iter().filter(|s| s.prediction.count > 0).collect();
+    // Both runs drive with the MPC, which solves most ticks.
+    assert!(
+        with.len() * 2 > states.len(),
+        "{} of {}",
+        with.len(),
+        states.len()
+    );
+    let ms = by
+        .get("/mpc/prediction")
+        .map(Vec::as_slice)
+        .unwrap_or_default();
+    assert_eq!(
+        ms.len(),
+        with.len(),
+        "/mpc/prediction against the states with one"
+    );
+    // Each at its state's times: the same log time as that state's /controller_state message.
+    let state_log: BTreeMap<u64, u64> = by["/controller_state"]
+        .iter()
+        .map(|m| (m.json["tick"].as_u64().expect("tick"), m.log_time))
+        .collect();
+    for (s, m) in with.iter().zip(ms) {
+        assert_eq!(
+            m.publish_time, s.header.sim_time_ns,
+            "/mpc/prediction: publish time"
+        );
+        assert_eq!(m.log_time, state_log[&s.tick], "/mpc/prediction: log time");
+        if !realtime {
+            assert_eq!(m.log_time, s.header.sim_time_ns);
+        }
+        let e = &m.json["entities"][0];
+        assert_eq!(e["metadata"][0]["value"], s.tick.to_string(), "its tick");
+    }
+    // One message in full: the one in the middle of the run.
+    let (s, m) = (with[with.len() / 2], &ms[with.len() / 2]);
+    let es = m.json["entities"].as_array().expect("entities");
+    assert_eq!(es.len(), 1);
+    let e = &es[0];
+    assert_eq!(e["frame_id"], "map");
+    assert_eq!(e["id"], "mpc_prediction");
+    assert_eq!(e["timestamp"]["sec"], m.log_time / 1_000_000_000);
+    assert_eq!(e["timestamp"]["nsec"], m.log_time % 1_000_000_000);
+    assert!(e["lifetime"]["nsec"].as_u64().expect("a lifetime") > 0);
+    assert_eq!(e["metadata"][1]["key"], "step_s");
+    same(
+        &serde_json::from_str(e["metadata"][1]["value"].as_str().unwrap()).unwrap(),
+        s.prediction.step_s,
+    );
+    let lines = e["lines"].as_array().expect("lines");
+    assert_eq!(lines.len(), 1);
+    assert_eq!(lines[0]["type"], 0, "a line strip");
+    let pts = lines[0]["points"].as_array().expect("points");
+    let logged = s.prediction.points();
+    assert_eq!(pts.len(), logged.len());
+    assert!(logged.len() > 2);
+    for (j, p) in pts.iter().zip(logged) {
+        same(&j["x"], p.x);
+        same(&j["y"], p.y);
+    }
+    // Step 0 is the tick's estimate.
+    let est = &s.estimate.pose;
+    assert!((logged[0].x - est.x).abs() < 1e-6 && (logged[0].y - est.y).abs() < 1e-6);
 }
 
 fn run(args: &[&str]) {
@@ -265,7 +335,7 @@ fn lockstep_run_mcap_matches_the_logs_and_replay_rebuilds_it() {
     let o = truck_sim(&["replay", dir.to_str().unwrap()], Duration::from_secs(120));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}");
-    assert!(stdout.contains("17 channels"), "{stdout}");
+    assert!(stdout.contains("18 channels"), "{stdout}");
     assert!(stdout.contains("log time sim time"), "{stdout}");
     assert_eq!(
         std::fs::read(dir.join("run.mcap")).unwrap(),

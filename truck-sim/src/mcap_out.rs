@@ -14,7 +14,9 @@
 //! - `foxglove.SceneUpdate`: `/scene/static` (once: map bounds, start, goal, the footprint in
 //!   `truck` and `truck_estimate`), `/scene/map` (the controller's map, at every new map
 //!   version), `/scene/tracks` (every controller state), `/scene/world` (the true obstacles,
-//!   every truth message), `/scene/path` (every new path, forward blue, reverse orange).
+//!   every truth message), `/scene/path` (every new path, forward blue, reverse orange),
+//!   `/mpc/prediction` (the MPC's predicted trajectory, a magenta line strip, from every
+//!   controller state that has one: a tick the MPC solved).
 //!
 //! Log time is the message's sim time in lockstep runs and the recorder's wall-clock receipt
 //! time (`wall/receipt_ns.bin`) in realtime runs; publish time is always the sim time. The
@@ -131,10 +133,12 @@ pub enum Ch {
     SceneWorld,
     /// `/scene/path`.
     ScenePath,
+    /// `/mpc/prediction`.
+    MpcPrediction,
 }
 
 /// How many channels there are.
-pub const CHANNEL_COUNT: usize = 17;
+pub const CHANNEL_COUNT: usize = 18;
 
 /// Topic, schema name and schema maker of every channel, in [`Ch`] order.
 type SchemaFn = fn(&str) -> Result<Vec<u8>, String>;
@@ -223,6 +227,12 @@ const SPECS: [(Ch, &str, &str, SchemaFn); CHANNEL_COUNT] = [
     (
         Ch::ScenePath,
         "/scene/path",
+        "foxglove.SceneUpdate",
+        schema::<SceneUpdate>,
+    ),
+    (
+        Ch::MpcPrediction,
+        "/mpc/prediction",
         "foxglove.SceneUpdate",
         schema::<SceneUpdate>,
     ),
@@ -415,6 +425,11 @@ const GREEN: Color = Color::rgba(0.17, 0.63, 0.17, 1.0);
 const MAP_BROWN: Color = Color::rgba(0.55, 0.34, 0.29, 0.6);
 const TRACK_PURPLE: Color = Color::rgba(0.58, 0.4, 0.74, 0.7);
 const WHITE: Color = Color::rgba(1.0, 1.0, 1.0, 1.0);
+const PREDICTION_MAGENTA: Color = Color::rgba(0.89, 0.1, 0.6, 1.0);
+
+/// Ticks a drawn MPC prediction outlives its own: a later tick's replaces it, and it is gone
+/// this many periods after the last tick the MPC solved (holding, a failed solve, the goal).
+const PREDICTION_LIFETIME_TICKS: f64 = 3.0;
 
 /// A circle of the plane as a cylinder of `height` standing on the ground.
 fn disc(x: f64, y: f64, r: f64, height: f64, color: Color) -> CylinderPrimitive {
@@ -542,6 +557,41 @@ fn path_scene(p: &PathMsg, st: Stamp) -> SceneUpdate {
     SceneUpdate::replace_all(st.log, vec![e])
 }
 
+/// `/mpc/prediction`: the MPC's predicted trajectory of the tick, one line strip in `map` that
+/// replaces the last (same entity id) and expires after `lifetime_ns`.
+fn prediction_scene(s: &ControllerState, st: Stamp, lifetime_ns: u64) -> SceneUpdate {
+    let p = &s.prediction;
+    let mut e = SceneEntity::new(st.log, "map", "mpc_prediction");
+    e.lifetime = fox::Duration::from_ns(lifetime_ns);
+    e.metadata.push(fox::KeyValuePair {
+        key: "tick".into(),
+        value: s.tick.to_string(),
+    });
+    e.metadata.push(fox::KeyValuePair {
+        key: "step_s".into(),
+        value: p.step_s.to_string(),
+    });
+    let mut l = line(
+        0,
+        p.points()
+            .iter()
+            .map(|q| Vector3 {
+                x: q.x,
+                y: q.y,
+                z: 0.1,
+            })
+            .collect(),
+        PREDICTION_MAGENTA,
+        Vec::new(),
+    );
+    l.thickness = 0.2;
+    e.lines.push(l);
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![e],
+    }
+}
+
 fn map_scene(s: &ControllerState, st: Stamp) -> SceneUpdate {
     let entities = s
         .map
@@ -624,6 +674,8 @@ pub struct Encoder {
     gps_var: f64,
     /// The map version of the last `/scene/map`.
     last_map: Option<u32>,
+    /// Lifetime of a drawn MPC prediction [ns].
+    prediction_lifetime_ns: u64,
 }
 
 impl Encoder {
@@ -633,6 +685,9 @@ impl Encoder {
             buf: Vec::with_capacity(1 << 16),
             gps_var: loaded.params.sensors.gps.position_std_m.powi(2),
             last_map: None,
+            prediction_lifetime_ns: (PREDICTION_LIFETIME_TICKS * 1e9
+                / loaded.params.controller.rate_hz)
+                .round() as u64,
         }
     }
 
@@ -730,8 +785,8 @@ impl Encoder {
         Ok(())
     }
 
-    /// `/controller_state`, `/tf` (`truck_estimate`), `/scene/map` at a new map version and
-    /// `/scene/tracks`.
+    /// `/controller_state`, `/tf` (`truck_estimate`), `/scene/map` at a new map version,
+    /// `/scene/tracks`, and `/mpc/prediction` when the state has one.
     pub fn controller_state<S: Sink + ?Sized>(
         &mut self,
         s: &ControllerState,
@@ -749,7 +804,14 @@ impl Encoder {
             self.last_map = Some(s.map.version);
             self.put(sink, Ch::SceneMap, st, || map_scene(s, st))?;
         }
-        self.put(sink, Ch::SceneTracks, st, || tracks_scene(s, st))
+        self.put(sink, Ch::SceneTracks, st, || tracks_scene(s, st))?;
+        if s.prediction.count > 0 {
+            let life = self.prediction_lifetime_ns;
+            self.put(sink, Ch::MpcPrediction, st, || {
+                prediction_scene(s, st, life)
+            })?;
+        }
+        Ok(())
     }
 
     /// `/truth`, `/tf` (`truck`) and `/scene/world`.

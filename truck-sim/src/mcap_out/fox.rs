@@ -35,6 +35,16 @@ pub struct Duration {
     pub nsec: u32,
 }
 
+impl Duration {
+    /// `ns` nanoseconds.
+    pub fn from_ns(ns: u64) -> Self {
+        Self {
+            sec: (ns / 1_000_000_000) as i32,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+}
+
 /// A point or vector [m].
 #[derive(Debug, Clone, Copy, Default, Serialize, JsonSchema)]
 pub struct Vector3 {
