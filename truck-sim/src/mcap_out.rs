@@ -922,7 +922,27 @@ struct Out {
 
 /// Writes `dir/run.mcap` from the run directory's logs (`log/`, `wall/`, `can.log`);
 /// `loaded` is the run's scenario (map bounds, goal, footprint, GPS σ).
+///
+/// The file is written beside as `run.mcap.partial` and renamed when complete: a replay that
+/// fails (logs of an older message layout) leaves the directory's run.mcap as it was.
 pub fn write(dir: &Path, loaded: &Loaded) -> Result<Written, String> {
+    let path = dir.join(FILE);
+    let partial = dir.join(format!("{FILE}.partial"));
+    match write_to(dir, loaded, &partial) {
+        Ok(w) => {
+            std::fs::rename(&partial, &path)
+                .map_err(|e| format!("cannot rename to {}: {e}", path.display()))?;
+            Ok(w)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&partial);
+            Err(e)
+        }
+    }
+}
+
+/// [`write`] into `path`.
+fn write_to(dir: &Path, loaded: &Loaded, path: &Path) -> Result<Written, String> {
     let receipts = runlog::receipt_times(dir)?;
     let wall_clock = receipts.is_some();
     let mut receipts: Vec<Option<Vec<u64>>> = match receipts {
@@ -968,8 +988,7 @@ pub fn write(dir: &Path, loaded: &Loaded) -> Result<Written, String> {
         })
         .collect();
 
-    let path = dir.join(FILE);
-    let file = File::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    let file = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
     let w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .compression_threads(0)
@@ -1103,10 +1122,12 @@ pub fn write(dir: &Path, loaded: &Loaded) -> Result<Written, String> {
         .w
         .finish()
         .map_err(|e| format!("finishing {}: {e}", path.display()))?;
-    let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    let channels = std::mem::take(&mut out.file.channels);
+    drop(out);
+    let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
     Ok(Written {
         bytes,
         wall_clock,
-        channels: out.file.channels,
+        channels,
     })
 }

@@ -86,9 +86,19 @@ impl<T: DeserializeOwned> LogReader<T> {
         self.r
             .read_exact(&mut self.buf)
             .map_err(|e| format!("{}: truncated record: {e}", self.path.display()))?;
-        postcard::from_bytes(&self.buf)
-            .map(Some)
-            .map_err(|e| format!("{}: {e}", self.path.display()))
+        postcard::from_bytes(&self.buf).map(Some).map_err(|e| {
+            // Every logged message starts with its header: a log of another layout says so.
+            match postcard::take_from_bytes::<ipc_types::Header>(&self.buf) {
+                Ok((h, _)) if h.version != ipc_types::PROTOCOL_VERSION => format!(
+                    "{}: recorded with message protocol version {}, this build reads version {} \
+                     (a run recorded before a message layout changed cannot be read: run it again)",
+                    self.path.display(),
+                    h.version,
+                    ipc_types::PROTOCOL_VERSION
+                ),
+                _ => format!("{}: {e}", self.path.display()),
+            }
+        })
     }
 }
 
