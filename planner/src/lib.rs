@@ -71,6 +71,14 @@ pub const MAX_GRID_CELLS: usize = 20_000_000;
 /// iterations to the same objective).
 pub const SHORTCUT_RADIUS_FACTOR: f64 = 3.0;
 
+/// Turning radius of the direct connection that replaces the search when it is collision-free
+/// ([`search::direct_connection`]), in units of the search's smallest radius. Measured with the
+/// default weights (objective after the SCP; with the search's warm start 37.992 and 29.299):
+/// 1.5 → free_space 37.989, parking_lot 29.306, in 3 and 5 subproblems as with the search; 3
+/// (the shortcuts' radius) → 37.992 and 29.417 in 3 and 6 (parking_lot's SCP then needs 10 to
+/// settle, at 29.330); 1 → 38.004 and 29.305 with more subproblems.
+pub const DIRECT_RADIUS_FACTOR: f64 = 1.5;
+
 /// A path from a footprint partly off the map may stay as far off it as the start is for this
 /// long, then keeps the acceptance clearance inside [m].
 pub const OFF_MAP_RELAX_M: f64 = 15.0;
@@ -164,6 +172,9 @@ pub struct PlanReport {
     pub solve_time: Duration,
     /// Wall time of the search and warm start.
     pub search_time: Duration,
+    /// The warm start is the direct connection from start to goal
+    /// ([`search::direct_connection`]): the hybrid A* search was skipped.
+    pub direct: bool,
     /// Wall time in Clarabel (set-up and solve of the QPs).
     pub qp_time: Duration,
     /// Wall time building the QPs (linearisation and assembly).
@@ -214,6 +225,8 @@ pub struct HighLevelPlanner {
     last_timed: Vec<TimedSample>,
     repeat: RepeatGuard,
     break_repeats: bool,
+    /// The last warm start was the direct connection (no search).
+    last_direct: bool,
 }
 
 impl HighLevelPlanner {
@@ -328,6 +341,7 @@ impl HighLevelPlanner {
             last_timed: Vec::new(),
             repeat: RepeatGuard::default(),
             break_repeats: false,
+            last_direct: false,
         })
     }
 
@@ -473,67 +487,99 @@ impl HighLevelPlanner {
         }
         let mut hold = dist / (0.6 * lim.v_forward.max(0.1)) / self.intervals_for(dist) as f64;
         let mut best: Option<(Trajectory, Vec<TimedSample>)> = None;
+        self.last_direct = false;
         for _pass in 0..2 {
             let steer = search::StartSteer {
                 kappa: start_curvature,
                 speed: start.speed,
                 hold,
             };
-            // A start free by the margin from which no primitive is (the truck stands wedged
-            // between obstacles, each a little under the margin from the way it would move:
-            // report field gen_21001_0343, session 14) searches again with the next smaller
-            // margin, as a start inside the margin does above.
-            let found = loop {
-                match self.astar.search(
-                    p0,
-                    start_dir,
-                    Some(steer),
-                    (goal.x, goal.y, goal.heading),
-                    obstacles,
-                    &self.cover,
-                    &set,
-                    deadline,
-                ) {
-                    Ok(f) => break f,
-                    Err(SearchError::StartWedged) if fi + 1 < factors.len() => {
-                        fi += 1;
-                        set.margin = self.search_set.margin * factors[fi];
-                        set.bound_margin = set
-                            .bound_margin
-                            .min(self.search_set.bound_margin * factors[fi]);
-                    }
-                    Err(e) => return best.ok_or(e),
-                }
-            };
             // Shortcuts (Dubins arcs of curvature at most 1 / radius) may start once the
             // steering can reach any of their curvatures from the truck's.
             let radius = SHORTCUT_RADIUS_FACTOR / set.max_kappa;
             let reach_t = hold + (start_curvature.abs() + 1.0 / radius) / set.kappa_rate.max(1e-6);
-            let keep = search::ramp_prefix(&found.segments, start.speed, reach_t, &set)
-                .min(found.ramp_segments);
-            let segs = self.astar.shortcut(
-                p0,
-                &found.segments,
-                keep,
-                obstacles,
-                &self.cover,
-                &set,
-                radius,
-                SHORTCUT_TRIES,
-            );
-            // A second pass: with the ramp kept, the first pass's candidate ends fall elsewhere
-            // and can leave a stretch that a second look shortens (two_obstacles: warm J 66.9
-            // after one pass, 63.0 without the ramp).
-            let segs = self.astar.shortcut(
-                p0,
-                &segs,
-                keep,
-                obstacles,
-                &self.cover,
-                &set,
-                radius,
-                SHORTCUT_TRIES,
-            );
+            // A collision-free direct connection makes the search unnecessary (issue 21). Its
+            // arcs may start once the steering can reach their curvature from the truck's. Not
+            // with margins relaxed for the start or the goal: the relaxed margins hold along the
+            // whole connection (a truck partly off the map would turn round off it), while the
+            // search's heuristic keeps its paths on the map's cells.
+            let direct_radius = DIRECT_RADIUS_FACTOR / set.max_kappa;
+            let relaxed = set.margin < self.search_set.margin
+                || set.bound_margin < self.search_set.bound_margin;
+            let direct = (!relaxed)
+                .then(|| {
+                    search::direct_connection(
+                        p0,
+                        start_dir,
+                        steer,
+                        hold + (start_curvature.abs() + 1.0 / direct_radius)
+                            / set.kappa_rate.max(1e-6),
+                        (goal.x, goal.y, goal.heading),
+                        obstacles,
+                        &self.cover,
+                        &self.bounds,
+                        &set,
+                        direct_radius,
+                    )
+                })
+                .flatten();
+            let is_direct = direct.is_some();
+            let segs = match direct {
+                Some(d) => d.segments,
+                None => {
+                    // A start free by the margin from which no primitive is (the truck stands
+                    // wedged between obstacles, each a little under the margin from the way it
+                    // would move: report field gen_21001_0343, session 14) searches again with
+                    // the next smaller margin, as a start inside the margin does above.
+                    let found = loop {
+                        match self.astar.search(
+                            p0,
+                            start_dir,
+                            Some(steer),
+                            (goal.x, goal.y, goal.heading),
+                            obstacles,
+                            &self.cover,
+                            &set,
+                            deadline,
+                        ) {
+                            Ok(f) => break f,
+                            Err(SearchError::StartWedged) if fi + 1 < factors.len() => {
+                                fi += 1;
+                                set.margin = self.search_set.margin * factors[fi];
+                                set.bound_margin = set
+                                    .bound_margin
+                                    .min(self.search_set.bound_margin * factors[fi]);
+                            }
+                            Err(e) => return best.ok_or(e),
+                        }
+                    };
+                    let keep = search::ramp_prefix(&found.segments, start.speed, reach_t, &set)
+                        .min(found.ramp_segments);
+                    let segs = self.astar.shortcut(
+                        p0,
+                        &found.segments,
+                        keep,
+                        obstacles,
+                        &self.cover,
+                        &set,
+                        radius,
+                        SHORTCUT_TRIES,
+                    );
+                    // A second pass: with the ramp kept, the first pass's candidate ends fall
+                    // elsewhere and can leave a stretch that a second look shortens
+                    // (two_obstacles: warm J 66.9 after one pass, 63.0 without the ramp).
+                    self.astar.shortcut(
+                        p0,
+                        &segs,
+                        keep,
+                        obstacles,
+                        &self.cover,
+                        &set,
+                        radius,
+                        SHORTCUT_TRIES,
+                    )
+                }
+            };
             let dense = warm::densify((start.x, start.y, start.heading), &segs, 0.25);
             let timed = warm::speed_profile(&dense, start.speed, goal.speed, &lim);
             let length: f64 = segs.iter().map(|s| s.length).sum();
@@ -541,6 +587,7 @@ impl HighLevelPlanner {
             let traj = warm::to_trajectory(&timed, n, self.ocp.wheelbase, self.ocp.delta_max);
             let h = traj.h;
             best = Some((traj, timed));
+            self.last_direct = is_direct;
             if h <= hold + 1e-6 && hold <= 1.5 * h {
                 break;
             }
@@ -715,6 +762,7 @@ impl HighLevelPlanner {
             rep.solve_time = t0.elapsed();
             return rep;
         }
+        self.last_direct = false;
         let (warm, timed) = match warm_start {
             Some(w) => (w.clone(), Vec::new()),
             None => {
@@ -741,6 +789,7 @@ impl HighLevelPlanner {
         };
         self.last_timed = timed;
         rep.search_time = t0.elapsed();
+        rep.direct = self.last_direct;
         rep.intervals = warm.intervals() as u32;
         rep.warm_objective = scp::objective(&warm, &self.ocp);
         let wend = warm.nodes.last().map_or(goal.heading, |x| x[2]);

@@ -912,6 +912,75 @@ fn continues_curvature(
     true
 }
 
+/// Distance [m] the truck covers in `t` seconds at least (full acceleration from speed `v`
+/// (magnitude) up to the direction's limit): the inverse of [`SearchSettings::least_time`].
+fn least_distance(s: &SearchSettings, v: f64, t: f64, dir: f64) -> f64 {
+    let cap = if dir > 0.0 { s.v_forward } else { s.v_reverse }.max(v);
+    let a = s.accel.max(1e-6);
+    let t_acc = ((cap - v) / a).max(0.0);
+    if t <= t_acc {
+        v * t + 0.5 * a * t * t
+    } else {
+        v * t_acc + 0.5 * a * t_acc * t_acc + cap * (t - t_acc)
+    }
+}
+
+/// The direct connection from `start` to `goal` that lets a plan skip the search (issue 21):
+/// the start's curvature held for `reach_t` seconds (least time, as the shortcut pass keeps
+/// the start's steering ramp: after `reach_t` the steering can reach any curvature of the
+/// Dubins arcs from the truck's), then the shortest forward Dubins path of turning radius
+/// `radius` to the goal. `Some` only when every pose along it is free under exactly the test of
+/// the search's expansions ([`Cover::pose_free`] every 0.5 m at the search's margins, the start
+/// and goal poses included), so the path is one the search could have returned. Forward only
+/// (a Reeds–Shepp connection with cusps would need the search's direction costs to compare):
+/// `None` when the first motion must be reverse (`start_dir < 0`) or the truck's curvature lies
+/// beyond the search's.
+#[allow(clippy::too_many_arguments)]
+pub fn direct_connection(
+    start: (f64, f64, f64),
+    start_dir: f64,
+    steer: StartSteer,
+    reach_t: f64,
+    goal: (f64, f64, f64),
+    obstacles: &[Circle],
+    cover: &Cover,
+    b: &Bounds,
+    s: &SearchSettings,
+    radius: f64,
+) -> Option<SearchPath> {
+    if start_dir < 0.0 || steer.speed < 0.0 || steer.kappa.abs() > s.max_kappa {
+        return None;
+    }
+    let free =
+        |p: (f64, f64, f64)| cover.pose_free(p.0, p.1, p.2, obstacles, b, s.margin, s.bound_margin);
+    if !free(start) || !free(goal) {
+        return None;
+    }
+    let lead = Segment {
+        dir: 1.0,
+        kappa: steer.kappa,
+        length: least_distance(s, steer.speed.abs(), reach_t.max(0.0), 1.0),
+    };
+    let p1 = arc(start.0, start.1, start.2, lead.kappa, lead.length);
+    let d = dubins(p1, goal, radius, 1.0)?;
+    let mut segments = Vec::with_capacity(4);
+    segments.push(lead);
+    segments.extend(d.iter().filter(|q| q.length > 1e-9));
+    segments_free(
+        start,
+        &segments,
+        obstacles,
+        cover,
+        b,
+        s.margin,
+        s.bound_margin,
+    )
+    .then_some(SearchPath {
+        segments,
+        ramp_segments: 1,
+    })
+}
+
 /// True when every pose along `segs` (sampled every 0.5 m) is free.
 #[allow(clippy::too_many_arguments)]
 pub fn segments_free(

@@ -1099,3 +1099,127 @@ fn a_truck_wedged_closer_than_the_margin_on_every_side_it_could_move_still_gets_
         res.report.min_clearance
     );
 }
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "heavy in a debug build: run with --release"
+)]
+fn the_direct_connection_replaces_the_search_in_open_space_only() {
+    // free_space: the forward Dubins connection is collision-free, so no search runs, and the
+    // path passes every check of the other scenarios.
+    let (rep, _, _) = check_plan("free_space", &load("free_space").params);
+    assert!(rep.direct, "{rep:?}");
+    assert_eq!(rep.source, PathSource::Optimised);
+    // parking_lot: the connection clears the row of parked obstacles too.
+    let (rep, _, _) = check_plan("parking_lot", &load("parking_lot").params);
+    assert!(rep.direct, "{rep:?}");
+    // An obstacle on the straight line from start to goal blocks the connection: the warm start
+    // then comes from the search, and the path still keeps its clearance around the obstacle.
+    let l = load("free_space");
+    let mut s = l.scenario.clone();
+    s.static_obstacles.push(config::StaticObstacle {
+        x: 0.5 * (s.start.x + s.goal.x),
+        y: 0.5 * (s.start.y + s.goal.y),
+        radius: 2.0,
+    });
+    let r = plan_offline(&s, &l.params).unwrap();
+    assert_eq!(r.report.status, PathStatus::NewPath);
+    assert!(!r.report.direct, "{:?}", r.report);
+    let c = independent_clearance(&r.path, &s, &l.params.vehicle.footprint());
+    assert!(
+        c >= l.params.planner.accept_clearance_m - 0.05,
+        "clearance {c}"
+    );
+    // The scenarios whose connection crosses an obstacle or the map's edge search as before.
+    for name in ["one_obstacle", "two_obstacles", "narrow_passage", "u_turn"] {
+        let (rep, _, _) = check_plan(name, &load(name).params);
+        assert!(!rep.direct, "{name}: {rep:?}");
+    }
+}
+
+#[test]
+fn the_direct_connection_needs_every_pose_free_and_a_forward_start() {
+    use planner::collision::{Bounds, Circle, Cover};
+    use planner::search::{direct_connection, SearchSettings, StartSteer};
+    let l = load("free_space");
+    let fp = l.params.vehicle.footprint();
+    let cover = Cover::new(&fp, 3);
+    let b = Bounds {
+        x_min: l.scenario.map.x_min,
+        x_max: l.scenario.map.x_max,
+        y_min: l.scenario.map.y_min,
+        y_max: l.scenario.map.y_max,
+    };
+    let set = SearchSettings {
+        resolution: 1.0,
+        heading_bins: 72,
+        step: 2.0,
+        n_curvatures: 5,
+        max_kappa: 0.1,
+        reverse: true,
+        reverse_factor: 2.0,
+        switch_cost: 10.0,
+        max_expansions: 60_000,
+        margin: 1.0,
+        rear_overhang: fp.rear_m,
+        bound_margin: 0.5,
+        kappa_rate: 0.19,
+        accel: 1.0,
+        v_forward: 6.0,
+        v_reverse: 2.0,
+    };
+    let steer = StartSteer {
+        kappa: 0.0,
+        speed: 0.0,
+        hold: 1.5,
+    };
+    let (a, g) = ((0.0, 0.0, 0.0), (70.0, 15.0, 0.0));
+    let d = direct_connection(a, 0.0, steer, 2.0, g, &[], &cover, &b, &set, 15.0)
+        .expect("open space: a connection");
+    // It holds the start's curvature first, then ends at the goal.
+    assert_eq!(d.segments[0].kappa, 0.0);
+    assert!(d.segments[0].length > 0.0);
+    let mut p = a;
+    for q in &d.segments {
+        p = planner::search::arc(p.0, p.1, p.2, q.kappa, q.dir * q.length);
+    }
+    assert!((p.0 - g.0).hypot(p.1 - g.1) < 1e-6 && wrap_angle(p.2 - g.2).abs() < 1e-6);
+    // Every pose along it is free under the search's own test ...
+    assert!(planner::search::segments_free(
+        a,
+        &d.segments,
+        &[],
+        &cover,
+        &b,
+        set.margin,
+        set.bound_margin
+    ));
+    // ... and an obstacle on any one of its poses rejects it.
+    let mut p = a;
+    for q in &d.segments {
+        let m = arc_mid(p, q);
+        let blocker = [Circle {
+            x: m.0,
+            y: m.1,
+            r: 0.3,
+        }];
+        assert!(
+            direct_connection(a, 0.0, steer, 2.0, g, &blocker, &cover, &b, &set, 15.0).is_none(),
+            "obstacle at {m:?}"
+        );
+        p = planner::search::arc(p.0, p.1, p.2, q.kappa, q.dir * q.length);
+    }
+    // A truck that must start in reverse, or is reversing, never gets one.
+    assert!(direct_connection(a, -1.0, steer, 2.0, g, &[], &cover, &b, &set, 15.0).is_none());
+    let back = StartSteer {
+        speed: -1.0,
+        ..steer
+    };
+    assert!(direct_connection(a, 0.0, back, 2.0, g, &[], &cover, &b, &set, 15.0).is_none());
+}
+
+/// The pose halfway along segment `q` driven from `p`.
+fn arc_mid(p: (f64, f64, f64), q: &planner::search::Segment) -> (f64, f64, f64) {
+    planner::search::arc(p.0, p.1, p.2, q.kappa, 0.5 * q.dir * q.length)
+}
