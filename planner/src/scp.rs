@@ -380,6 +380,61 @@ const A_PATTERN: [[bool; 4]; 4] = [
 /// Structurally non-zero entries of `∂F/∂u` (columns a, δ): v does not depend on δ.
 const B_PATTERN: [[bool; 2]; 4] = [[true, true], [true, true], [true, true], [true, false]];
 
+/// A sparse matrix's pattern as built from triplets (row, column), with where each triplet
+/// lands among the matrix's non-zeros, so that a subproblem with the same triplet pattern hands
+/// Clarabel its values directly in CSC order (no sort, no matrix built; duplicates summed in
+/// triplet order, as [`CscMatrix::new_from_triplets`] sums them, so the values are the same
+/// to the bit).
+struct Pattern {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    /// Non-zero index of each triplet.
+    slot: Vec<usize>,
+    nnz: usize,
+}
+
+impl Pattern {
+    /// The matrix of the triplets, and their pattern.
+    fn build(
+        m: usize,
+        n: usize,
+        rows: &[usize],
+        cols: &[usize],
+        v: &[f64],
+    ) -> (CscMatrix<f64>, Self) {
+        let mat = CscMatrix::new_from_triplets(m, n, rows.to_vec(), cols.to_vec(), v.to_vec());
+        let slot = rows
+            .iter()
+            .zip(cols)
+            .map(|(&r, &c)| {
+                let (a, b) = (mat.colptr[c], mat.colptr[c + 1]);
+                a + mat.rowval[a..b].partition_point(|&x| x < r)
+            })
+            .collect();
+        let pat = Self {
+            rows: rows.to_vec(),
+            cols: cols.to_vec(),
+            slot,
+            nnz: mat.nzval.len(),
+        };
+        (mat, pat)
+    }
+
+    /// The triplets have this pattern.
+    fn matches(&self, rows: &[usize], cols: &[usize]) -> bool {
+        self.rows == rows && self.cols == cols
+    }
+
+    /// The non-zero values (CSC order) of the triplet values `v`, into `out`.
+    fn values(&self, v: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(self.nnz, 0.0);
+        for (&k, &x) in self.slot.iter().zip(v) {
+            out[k] += x;
+        }
+    }
+}
+
 /// Runs SCP from `warm` toward `goal` (`goal[2]` already unwrapped near the warm end heading).
 /// `feasible` is called with each accepted iterate re-simulated from `start` and returns its
 /// objective when the caller accepts it as a safe path.
@@ -442,6 +497,9 @@ pub fn solve(
     // trust region can reach forces a new pattern (measured: rebuilds per plan on the six
     // scenarios 1/2/3/1/2/2 -> 1/2/2/1/2/1, rows +0-6 %).
     let mut qp: Option<DefaultSolver<f64>> = None;
+    // The triplet patterns of the solver's A and P, and the value buffers of an update.
+    let mut patterns: Option<(Pattern, Pattern)> = None;
+    let (mut a_values, mut p_values) = (Vec::new(), Vec::new());
     let cvn = s.cover.n;
     let mut obs_row = vec![false; n * cvn * obs.len()];
     let mut bound_row = vec![false; n * cvn * 4];
@@ -753,7 +811,6 @@ pub fn solve(
         vv.extend_from_slice(&le.v);
         let mut bvec = eq.b;
         bvec.extend_from_slice(&le.b);
-        let amat = CscMatrix::new_from_triplets(m, nvar, ri.clone(), ci.clone(), vv.clone());
         let (pi, pj, pv): (Vec<usize>, Vec<usize>, Vec<f64>) = {
             let mut a = (Vec::new(), Vec::new(), Vec::new());
             for &(i, j, v) in &pt {
@@ -764,21 +821,28 @@ pub fn solve(
             }
             a
         };
-        let pmat = CscMatrix::new_from_triplets(nvar, nvar, pi.clone(), pj.clone(), pv.clone());
         let cones = [
             SupportedConeT::ZeroConeT(neq),
             SupportedConeT::NonnegativeConeT(m - neq),
         ];
         out.build_time += t_build.elapsed();
         let t_qp = Instant::now();
-        // Same pattern as the previous subproblem: update in place (Clarabel checks the pattern
-        // and refuses otherwise); else a new solver.
-        let reused = qp.as_mut().is_some_and(|sv| {
-            sv.update_settings(settings.clone()).is_ok()
-                && sv.update_data(&pmat, &q, &amat, &bvec).is_ok()
-        });
+        // Same pattern as the previous subproblem: update in place, the values handed over in
+        // the CSC order of the solver's matrices; else a new solver.
+        let reused = match (qp.as_mut(), patterns.as_ref()) {
+            (Some(sv), Some((pa, pp))) if pa.matches(&ri, &ci) && pp.matches(&pi, &pj) => {
+                pa.values(&vv, &mut a_values);
+                pp.values(&pv, &mut p_values);
+                sv.update_settings(settings.clone()).is_ok()
+                    && sv.update_data(&p_values, &q, &a_values, &bvec).is_ok()
+            }
+            _ => false,
+        };
         if !reused {
+            let (amat, pa) = Pattern::build(m, nvar, &ri, &ci, &vv);
+            let (pmat, pp) = Pattern::build(nvar, nvar, &pi, &pj, &pv);
             qp = DefaultSolver::new(&pmat, &q, &amat, &bvec, &cones, settings.clone()).ok();
+            patterns = Some((pa, pp));
         }
         let Some(solver) = qp.as_mut() else {
             ratio *= 0.3;
@@ -988,4 +1052,130 @@ pub fn dense(t: &Trajectory, l: f64, sub: usize) -> Vec<(f64, State, Input)> {
     let last_u = t.inputs.last().copied().unwrap_or([0.0, 0.0]);
     out.push((t.duration(), *t.nodes.last().unwrap_or(&[0.0; 4]), last_u));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A box-constrained QP in the solve's shape: P with repeated diagonal triplets (summed, as
+    /// the steering-rate terms are), A with one equality row and bounds, values from `t`.
+    /// P's triplets, q, the equality rows and the inequality rows.
+    type Qp = (Vec<(usize, usize, f64)>, Vec<f64>, Rows, Rows);
+
+    fn qp(t: f64) -> Qp {
+        let n = 6;
+        let mut p = Vec::new();
+        for i in 0..n {
+            p.push((i, i, 1.0 + 0.1 * t * i as f64));
+            if i + 1 < n {
+                p.push((i, i, 0.5 + t));
+                p.push((i + 1, i + 1, 0.5 + t));
+                p.push((i, i + 1, -(0.5 + t)));
+            }
+        }
+        let q = (0..n).map(|i| (i as f64 - 2.5) * (1.0 + t)).collect();
+        let mut eq = Rows::default();
+        eq.row(&[(0, 1.0), (n - 1, 1.0 + t)], 0.3 * t);
+        let mut le = Rows::default();
+        for i in 0..n {
+            le.row(&[(i, 1.0)], 1.0 + t);
+            le.row(&[(i, -1.0)], 1.0 - 0.5 * t);
+        }
+        le.row(&[(1, 1.0), (2, 1.0 - t), (3, 0.0)], 0.2);
+        (p, q, eq, le)
+    }
+
+    fn settings() -> DefaultSettings<f64> {
+        DefaultSettings {
+            verbose: false,
+            presolve_enable: false,
+            max_threads: 1,
+            ..DefaultSettings::default()
+        }
+    }
+
+    /// The solve's assembly: A's triplets and b, P's upper triangle, the cones.
+    #[allow(clippy::type_complexity)]
+    fn assemble(
+        t: f64,
+    ) -> (
+        (Vec<usize>, Vec<usize>, Vec<f64>),
+        Vec<f64>,
+        (Vec<usize>, Vec<usize>, Vec<f64>),
+        Vec<f64>,
+        [SupportedConeT<f64>; 2],
+    ) {
+        let (pt, q, eq, le) = qp(t);
+        let neq = eq.b.len();
+        let mut ri = eq.ri;
+        ri.extend(le.ri.iter().map(|r| r + neq));
+        let mut ci = eq.ci;
+        ci.extend_from_slice(&le.ci);
+        let mut v = eq.v;
+        v.extend_from_slice(&le.v);
+        let mut b = eq.b;
+        b.extend_from_slice(&le.b);
+        let m = b.len();
+        let p = (
+            pt.iter().map(|e| e.0.min(e.1)).collect(),
+            pt.iter().map(|e| e.0.max(e.1)).collect(),
+            pt.iter().map(|e| e.2).collect(),
+        );
+        let cones = [
+            SupportedConeT::ZeroConeT(neq),
+            SupportedConeT::NonnegativeConeT(m - neq),
+        ];
+        ((ri, ci, v), b, p, q, cones)
+    }
+
+    #[test]
+    fn pattern_values_are_the_triplet_matrix_values_to_the_bit() {
+        let ((ri, ci, v), b, (pi, pj, pv), _, _) = assemble(0.37);
+        for (rows, cols, vals, m, n) in [(&ri, &ci, &v, b.len(), 6), (&pi, &pj, &pv, 6, 6)] {
+            let (mat, pat) = Pattern::build(m, n, rows, cols, vals);
+            assert!(pat.matches(rows, cols));
+            let other: Vec<f64> = vals.iter().map(|x| 3.0 * x - 0.1).collect();
+            let mut out = Vec::new();
+            pat.values(&other, &mut out);
+            let fresh = CscMatrix::new_from_triplets(m, n, rows.clone(), cols.clone(), other);
+            assert_eq!(mat.colptr, fresh.colptr);
+            assert_eq!(mat.rowval, fresh.rowval);
+            assert_eq!(out, fresh.nzval);
+        }
+    }
+
+    #[test]
+    fn a_solver_updated_in_place_solves_as_one_built_fresh() {
+        // Built for one subproblem, updated with the next one's values through the pattern:
+        // the same objective and solution as a solver built for the second one (up to the
+        // first one's equilibration, which an update keeps).
+        let ((ri, ci, v), b, (pi, pj, pv), q, cones) = assemble(0.1);
+        let (amat, pa) = Pattern::build(b.len(), 6, &ri, &ci, &v);
+        let (pmat, pp) = Pattern::build(6, 6, &pi, &pj, &pv);
+        let mut updated = DefaultSolver::new(&pmat, &q, &amat, &b, &cones, settings()).unwrap();
+        updated.solve();
+        let ((ri2, ci2, v2), b2, (pi2, pj2, pv2), q2, cones2) = assemble(0.6);
+        assert!(pa.matches(&ri2, &ci2) && pp.matches(&pi2, &pj2));
+        let (mut av, mut pvals) = (Vec::new(), Vec::new());
+        pa.values(&v2, &mut av);
+        pp.values(&pv2, &mut pvals);
+        updated.update_data(&pvals, &q2, &av, &b2).unwrap();
+        updated.solve();
+        let (amat2, _) = Pattern::build(b2.len(), 6, &ri2, &ci2, &v2);
+        let (pmat2, _) = Pattern::build(6, 6, &pi2, &pj2, &pv2);
+        let mut fresh = DefaultSolver::new(&pmat2, &q2, &amat2, &b2, &cones2, settings()).unwrap();
+        fresh.solve();
+        assert_eq!(updated.solution.status, SolverStatus::Solved);
+        assert_eq!(fresh.solution.status, SolverStatus::Solved);
+        let (ju, jf) = (updated.solution.obj_val, fresh.solution.obj_val);
+        assert!((ju - jf).abs() <= 1e-7 * (1.0 + jf.abs()), "{ju} vs {jf}");
+        for (a, b) in updated.solution.x.iter().zip(&fresh.solution.x) {
+            assert!((a - b).abs() <= 1e-5, "{a} vs {b}");
+        }
+        // And the first subproblem's solution differs: the update did change the problem.
+        let mut first = DefaultSolver::new(&pmat, &q, &amat, &b, &cones, settings()).unwrap();
+        first.solve();
+        assert!((first.solution.obj_val - jf).abs() > 1e-3);
+    }
 }
