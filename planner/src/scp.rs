@@ -134,9 +134,12 @@ const TERM_W: [f64; 4] = [1.0, 1.0, 5.0, 1.0];
 /// (re-simulated, safe, at the goal) differs from that of the previous such iterate by less than
 /// this, relative. Later iterations mostly move the nodes onto the re-simulated ones (the
 /// multiple-shooting defects), which the published path (re-simulated itself) does not need.
-/// Measured on the six scenarios against 60 iterations: every returned objective within 0.05 %
-/// of the converged one, after 3-5 subproblems instead of 6.
-pub const OBJECTIVE_TOLERANCE: f64 = 1e-3;
+/// Measured on the six scenarios (default parameters) against 40 iterations without this stop:
+/// every returned objective within 0.1 % of that one (free_space -0.02 %, one_obstacle
+/// +0.004 %, two_obstacles +0.10 %, narrow_passage +0.03 %, u_turn +0.05 %, parking_lot
+/// -0.05 %), after 3/4/4/3/5/4 subproblems; 1e-3 took 3/4/4/4/6/6 for objectives as close
+/// (within 0.10 %); 3e-3 and 5e-3 stop where 2e-3 does.
+pub const OBJECTIVE_TOLERANCE: f64 = 2e-3;
 
 /// Trust-region shrink factor after a rejected step (measured: 0.3 needed up to two more
 /// subproblems to recover on one_obstacle, u_turn and parking_lot than 0.4; 0.5-0.6 are not
