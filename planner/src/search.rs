@@ -583,6 +583,21 @@ impl HybridAStar {
                     if n.parent == u32::MAX && start_dir != 0.0 && dir != start_dir {
                         continue;
                     }
+                    let factor = if dir < 0.0 { s.reverse_factor } else { 1.0 };
+                    let switch = if n.dir != 0.0 && n.dir != dir {
+                        s.switch_cost
+                    } else {
+                        0.0
+                    };
+                    // A Dubins path is no shorter than the straight line: an expansion that
+                    // could not beat the solution so far even along it needs no Dubins path
+                    // (about a third of the search's time went into them on u_turn).
+                    if solution
+                        .as_ref()
+                        .is_some_and(|b| n.g + dgoal * factor + switch >= b.0 + 1e-9)
+                    {
+                        continue;
+                    }
                     if let Some(segs) = dubins((n.x, n.y, n.psi), goal, r_min, dir) {
                         // Before the steering horizon the Dubins path must continue the
                         // node's curvature until the horizon.
@@ -592,13 +607,7 @@ impl HybridAStar {
                             continue;
                         }
                         let len: f64 = segs.iter().map(|q| q.length).sum();
-                        let cost = n.g
-                            + len * if dir < 0.0 { s.reverse_factor } else { 1.0 }
-                            + if n.dir != 0.0 && n.dir != dir {
-                                s.switch_cost
-                            } else {
-                                0.0
-                            };
+                        let cost = n.g + len * factor + switch;
                         if solution.as_ref().is_none_or(|b| cost < b.0)
                             && self.segments_free((n.x, n.y, n.psi), &segs, obstacles, cover, s)
                         {
