@@ -373,6 +373,24 @@ fn no_views_writes_neither_and_a_replay_writes_both() {
     let o = truck_sim(&["replay", dir.to_str().unwrap()], Duration::from_secs(120));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(dir.join("run.mcap").exists() && dir.join("plots.svg").exists());
+    // Its reader gone before it prints (`truck-sim replay DIR | head`): it ends quietly, by
+    // SIGPIPE like other Unix tools, not with a panic on the broken pipe.
+    let mut child = std::process::Command::new(tests::bin_dir().join("truck-sim"))
+        .args(["replay", dir.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    use std::os::unix::process::ExitStatusExt;
+    assert!(
+        o.status.success() || o.status.signal() == Some(libc::SIGPIPE),
+        "{:?}: {stderr}",
+        o.status
+    );
 }
 
 /// A realtime run: the log time is the recorder's wall-clock receipt, increasing, and the

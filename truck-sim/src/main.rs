@@ -40,7 +40,23 @@ fn main() {
         let _ = cli::Cli::command().print_long_help();
         return;
     }
-    let code = match cli::Cli::parse().command {
+    let command = cli::Cli::parse().command;
+    if matches!(
+        command,
+        cli::Command::Check(_)
+            | cli::Command::Plan(_)
+            | cli::Command::Generate(_)
+            | cli::Command::Replay(_)
+    ) {
+        // Commands that only print (no child processes, no sockets) end quietly when their
+        // reader goes away (`truck-sim replay DIR | head`), as other Unix tools do, instead of
+        // panicking on the broken pipe (Rust ignores SIGPIPE by default).
+        // SAFETY: setting a signal's disposition to its default before any thread starts.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
+    let code = match command {
         cli::Command::Check(a) => check(&a),
         cli::Command::Run(a) => run(&a),
         cli::Command::Plan(a) => plan(&a),
