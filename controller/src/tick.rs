@@ -27,6 +27,18 @@ use ipc_types::{
 // Every MPC prediction (horizon + 1 points) fits the published state's.
 const _: () = assert!(config::mpc::MAX_MPC_HORIZON < MAX_PREDICTION_POINTS);
 
+/// The MPC's prediction of this tick when it drives (empty when it did not solve, or does not
+/// drive): what the supervisor checks and the published state carries.
+fn engaged_prediction(
+    mpc: &Option<(Box<LowLevelMpc>, Box<MpcOutput>)>,
+    engaged: bool,
+) -> &[crate::mpc::PredictedPoint] {
+    match mpc {
+        Some((_, mout)) if engaged => &mout.predicted[..mout.predicted_len],
+        _ => &[],
+    }
+}
+
 /// Before its first plan, a standing truck waits (at most the map's confirmation age) for the
 /// static candidates within this distance to be confirmed on the map [m]: a first plan over an
 /// empty map drives into what the radar has seen but not yet confirmed.
@@ -523,10 +535,7 @@ impl ControllerCore {
     fn supervise(&mut self, a: &mut Actuation) {
         let t_sup = std::time::Instant::now();
         let mpc_step_s = self.params.controller.mpc.sample_time_s;
-        let prediction: &[crate::mpc::PredictedPoint] = match &self.mpc {
-            Some((_, mout)) if self.mpc_engaged => &mout.predicted[..mout.predicted_len],
-            _ => &[],
-        };
+        let prediction = engaged_prediction(&self.mpc, self.mpc_engaged);
         let e = &self.est.ego.pose;
         let sin = SupervisorInput {
             x: e.x,
@@ -598,23 +607,23 @@ impl ControllerCore {
         st.map = self.est.map;
         st.supervisor = *self.supervisor.state();
         // The prediction the supervisor checked this tick (`supervise`): the MPC's, when it
-        // drove and solved this tick; `predicted_len` is 0 after a tick it did not solve.
+        // drove and solved this tick; empty after a tick it did not solve.
         let pred = &mut st.prediction;
-        match &self.mpc {
-            Some((_, mout)) if self.mpc_engaged && mout.predicted_len > 0 => {
-                let n = mout.predicted_len.min(MAX_PREDICTION_POINTS);
-                for (to, p) in pred.points[..n].iter_mut().zip(&mout.predicted[..n]) {
-                    *to = Pose {
-                        x: p.x,
-                        y: p.y,
-                        heading: p.heading,
-                        speed: p.speed,
-                    };
-                }
-                pred.count = n as u32;
-                pred.step_s = self.params.controller.mpc.sample_time_s;
+        let from = engaged_prediction(&self.mpc, self.mpc_engaged);
+        if from.is_empty() {
+            pred.clear();
+        } else {
+            let n = from.len().min(MAX_PREDICTION_POINTS);
+            for (to, p) in pred.points[..n].iter_mut().zip(&from[..n]) {
+                *to = Pose {
+                    x: p.x,
+                    y: p.y,
+                    heading: p.heading,
+                    speed: p.speed,
+                };
             }
-            _ => pred.clear(),
+            pred.count = n as u32;
+            pred.step_s = self.params.controller.mpc.sample_time_s;
         }
     }
 }

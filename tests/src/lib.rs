@@ -29,6 +29,17 @@ pub const MCAP_CHANNELS: [(&str, &str); 18] = [
     ("/mpc/prediction", "foxglove.SceneUpdate"),
 ];
 
+/// [`MCAP_CHANNELS`] as owned `(topic, schema name)` pairs, sorted: what a reader of run.mcap or
+/// the live server compares its sorted channels with.
+pub fn mcap_channels_sorted() -> Vec<(String, String)> {
+    let mut want: Vec<(String, String)> = MCAP_CHANNELS
+        .iter()
+        .map(|(t, s)| (t.to_string(), s.to_string()))
+        .collect();
+    want.sort();
+    want
+}
+
 /// The repository root.
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")

@@ -177,11 +177,7 @@ fn a_client_subscribes_to_one_channel_of_a_realtime_run_and_gets_run_mcaps_bytes
         ids.push(c["id"].as_u64().expect("a channel id"));
     }
     topics.sort();
-    let mut want: Vec<(String, String)> = MCAP_CHANNELS
-        .iter()
-        .map(|(t, s)| (t.to_string(), s.to_string()))
-        .collect();
-    want.sort();
+    let want = mcap_channels_sorted();
     assert_eq!(topics, want, "the advertised channels are run.mcap's");
     ids.sort();
     ids.dedup();

@@ -66,11 +66,7 @@ fn read_mcap(dir: &Path) -> BTreeMap<String, Vec<Msg>> {
         })
         .collect();
     topics.sort();
-    let mut want: Vec<(String, String)> = MCAP_CHANNELS
-        .iter()
-        .map(|(t, s)| (t.to_string(), s.to_string()))
-        .collect();
-    want.sort();
+    let want = mcap_channels_sorted();
     assert_eq!(topics, want, "the channels of run.mcap");
     let stats = summary.stats.expect("statistics");
     for (topic, id) in &ids {
