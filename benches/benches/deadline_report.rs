@@ -3,9 +3,10 @@
 //! planner in one process, lockstep, deterministic), then replays the recorded ticks through a
 //! fresh controller and times every tick (estimator + plan logic + MPC + command limits) and
 //! every QP solve. Prints p50 / p99 / p99.9 / max against the control period. The replay is
-//! repeated (`DEADLINE_PASSES`, default 3) and the per-tick best over the passes is printed
-//! as well: on a shared machine that line shows the cost of the code, the first pass the cost
-//! with whatever else runs. One line per scenario gives its own first-pass percentiles, so
+//! repeated (`DEADLINE_PASSES`, default 3) side by side, each tick by every pass's controller
+//! before the next tick, and the per-tick best over the passes is printed as well: on a shared
+//! machine that line shows the cost of the code, the first pass the cost with whatever else
+//! runs. One line per scenario gives its own first-pass percentiles, so
 //! the load case of the issue (busy_road: 10 static and 3 moving obstacles) can be read apart
 //! from the pooled figures. The first pass is also split into stages: the estimator (EKF, map,
 //! tracker) on every tick, and the MPC's preparation (reference, linearisation, obstacle
@@ -87,50 +88,61 @@ fn main() {
         let period = rec.loaded.params.controller.period_ns();
         period_us = period as f64 / 1000.0;
         let (t0_len, s0_len) = (ticks.len(), solves.len());
-        for pass in 0..passes {
-            let mut core = ControllerCore::new(&rec.loaded, true).expect("controller");
-            let mut out: Box<TickOutput> = Box::default();
-            let mut next = 0;
-            let (mut ti, mut si) = (t0_len, s0_len);
-            for f in &rec.frames {
+        // The passes run side by side: every recorded tick is replayed by each of `passes`
+        // controllers in turn before the next tick, so the per-tick best compares replays a
+        // few hundred microseconds apart. A slow stretch of this shared machine (another job,
+        // a throttled vCPU) lasts milliseconds to seconds and now hits all replays of a tick
+        // or none, where sequential passes, tens of seconds apart, each met it on other ticks.
+        // Controller 0 is the first pass; between two of its ticks the others have run, so its
+        // caches are as cold as a real controller's between periods (the plant and the
+        // recorder run there).
+        let mut cores: Vec<ControllerCore> = (0..passes)
+            .map(|_| ControllerCore::new(&rec.loaded, true).expect("controller"))
+            .collect();
+        let mut outs: Vec<Box<TickOutput>> = (0..passes).map(|_| Box::default()).collect();
+        let mut next = 0;
+        for f in &rec.frames {
+            let mut best_tick = u64::MAX;
+            let mut best_solve = u64::MAX;
+            let mut solved = false;
+            for (pass, (core, out)) in cores.iter_mut().zip(outs.iter_mut()).enumerate() {
                 let t0 = Instant::now();
-                core.step(f, &mut out);
+                core.step(f, out);
                 let dt = t0.elapsed().as_nanos() as u64;
+                best_tick = best_tick.min(dt);
                 if pass == 0 {
                     ticks.push(dt);
-                    best_ticks.push(dt);
                     est_ns.push(core.estimator_ns());
                     supervisor_ns.push(core.supervisor_ns());
                     if dt > period {
                         misses += 1;
                     }
-                } else {
-                    best_ticks[ti] = best_ticks[ti].min(dt);
                 }
-                ti += 1;
                 if let Some(m) = core.mpc_output().filter(|m| m.solves > 0) {
+                    solved = true;
+                    best_solve = best_solve.min(m.solve_ns);
                     if pass == 0 {
                         solves.push(m.solve_ns);
-                        best_solves.push(m.solve_ns);
                         prepare_ns.push(m.prepare_ns);
                         build_ns.push(m.build_ns);
                         if m.select_ns > 0 {
                             select_ns.push(m.select_ns);
                         }
-                    } else if si < best_solves.len() {
-                        best_solves[si] = best_solves[si].min(m.solve_ns);
                     }
-                    si += 1;
-                }
-                while next < rec.answers.len() && rec.answers[next].0 == f.tick {
-                    core.on_path(&rec.answers[next].1);
-                    next += 1;
                 }
             }
-            if pass == 0 {
-                interventions += u64::from(core.supervisor().state().interventions);
+            best_ticks.push(best_tick);
+            if solved {
+                best_solves.push(best_solve);
+            }
+            while next < rec.answers.len() && rec.answers[next].0 == f.tick {
+                for core in &mut cores {
+                    core.on_path(&rec.answers[next].1);
+                }
+                next += 1;
             }
         }
+        interventions += u64::from(cores[0].supervisor().state().interventions);
         println!(
             "{name}: {} ticks replayed ({passes} passes), {} plan answers; first pass: tick {}; \
              QP {}",
@@ -173,7 +185,7 @@ fn main() {
         line(&mut supervisor_ns)
     );
     if passes > 1 {
-        println!("  per-tick best of {passes} passes:");
+        println!("  per-tick best of {passes} side-by-side passes:");
         println!("  full controller tick: {}", line(&mut best_ticks));
         println!("  QP solve:             {}", line(&mut best_solves));
     }
