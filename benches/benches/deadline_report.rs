@@ -74,6 +74,8 @@ fn main() {
     let mut build_ns: Vec<u64> = Vec::new();
     let mut supervisor_ns: Vec<u64> = Vec::new();
     let mut interventions = 0u64;
+    // (best tick ns, scenario, tick, first pass: prepare, select, build, solve ns, QP iterations)
+    let mut slowest: Vec<(u64, &str, u64, [u64; 4], u32)> = Vec::new();
     let method = std::env::var("DEADLINE_METHOD").ok().map(|v| {
         v.parse::<config::MovingObstacleMethod>()
             .unwrap_or_else(|e| panic!("DEADLINE_METHOD={v}: {e}"))
@@ -105,6 +107,8 @@ fn main() {
             let mut best_tick = u64::MAX;
             let mut best_solve = u64::MAX;
             let mut solved = false;
+            let mut split = [0u64; 4];
+            let mut iterations = 0u32;
             for (pass, (core, out)) in cores.iter_mut().zip(outs.iter_mut()).enumerate() {
                 let t0 = Instant::now();
                 core.step(f, out);
@@ -122,6 +126,8 @@ fn main() {
                     solved = true;
                     best_solve = best_solve.min(m.solve_ns);
                     if pass == 0 {
+                        split = [m.prepare_ns, m.select_ns, m.build_ns, m.solve_ns];
+                        iterations = m.iterations;
                         solves.push(m.solve_ns);
                         prepare_ns.push(m.prepare_ns);
                         build_ns.push(m.build_ns);
@@ -132,6 +138,7 @@ fn main() {
                 }
             }
             best_ticks.push(best_tick);
+            slowest.push((best_tick, name, f.tick, split, iterations));
             if solved {
                 best_solves.push(best_solve);
             }
@@ -188,5 +195,22 @@ fn main() {
         println!("  per-tick best of {passes} side-by-side passes:");
         println!("  full controller tick: {}", line(&mut best_ticks));
         println!("  QP solve:             {}", line(&mut best_solves));
+        // Where the slowest ticks went: their first pass split into the MPC's stages.
+        slowest.sort_unstable_by_key(|s| std::cmp::Reverse(s.0));
+        println!(
+            "  slowest ticks (best of {passes}; first pass: preparation / method selection / \
+             QP build / QP solve µs, QP iterations):"
+        );
+        for (t, name, tick, sp, it) in slowest.iter().take(5) {
+            let us = |ns: u64| ns as f64 / 1000.0;
+            println!(
+                "    {name} tick {tick}: {:.0} µs ({:.0} / {:.0} / {:.0} / {:.0}, {it} iterations)",
+                us(*t),
+                us(sp[0]),
+                us(sp[1]),
+                us(sp[2]),
+                us(sp[3])
+            );
+        }
     }
 }

@@ -858,15 +858,23 @@ impl LowLevelMpc {
     }
 
     fn fill_prediction(&self, out: &mut MpcOutput) {
-        let nz = self.qp.n;
         let cn = self.qp.cap_n();
+        let ns = self.ns();
         for k in 0..=self.n {
             let mut x = self.cvec[k];
+            // Step k's row of G is zero outside the inputs of its block and the blocks before
+            // (no slack, no later block; all zero at k = 0), and zero terms leave the sum's
+            // bits as they are: the sum runs over the columns in use only.
+            let hi = if k == 0 {
+                ns
+            } else {
+                ns + 3 * (self.block_of[k - 1] + 1)
+            };
             // Only the states the output carries.
             for i in [ix::X, ix::Y, ix::V, ix::PSI] {
-                let row = &self.gmat[(k * NX + i) * cn..(k * NX + i) * cn + nz];
+                let row = &self.gmat[(k * NX + i) * cn + ns..(k * NX + i) * cn + hi];
                 let mut s = 0.0;
-                for (a, b) in row.iter().zip(self.sol[..nz].iter()) {
+                for (a, b) in row.iter().zip(self.sol[ns..hi].iter()) {
                     s += a * b;
                 }
                 x[i] += s;
