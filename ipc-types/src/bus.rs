@@ -384,6 +384,16 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         }
     }
 
+    /// Hands the next message, if any, to `f` where it lies in shared memory (nothing is copied
+    /// out) and returns what `f` returns; the sample goes back to its publisher when `f` is done.
+    pub fn recv_with<R>(&self, f: impl FnOnce(&T) -> R) -> Result<Option<R>, RecvFailed> {
+        match self.subscriber.receive() {
+            Ok(Some(s)) => Ok(Some(f(s.payload()))),
+            Ok(None) => Ok(None),
+            Err(_) => Err(RecvFailed),
+        }
+    }
+
     /// Waits for the next message up to `timeout`. On a [`Topic::wakes`] topic the thread
     /// sleeps on the topic's listener until a publisher notifies (each send does, after the
     /// sample is delivered, so a sample never waits for a wake-up that came before it); on the
