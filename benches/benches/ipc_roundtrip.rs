@@ -14,10 +14,16 @@
 //! - iceoryx2 through the project's `Bus` on topics without an event service (no notify per
 //!   send), with the real messages copied out, with the real messages read in place (by loan),
 //!   and with a `u64` both ways;
+//! - iceoryx2 with a `u64` on the real (notifying) topics, polled: the cost of the notify;
 //! - iceoryx2 as the processes run it: the real topics, each send notifies, and both sides
-//!   sleep on their listener (`Inbox::recv_timeout`) until the message is there.
+//!   sleep on their listener (`Inbox::recv_timeout`) until the message is there; the same
+//!   after polling for up to 50 µs first (`Inbox::set_spin`); both again with an echo that
+//!   works 20 µs (about a plant step) before it replies.
 //!
 //! Every child dies with this process (`PR_SET_PDEATHSIG`) and also ends on a stop message.
+//! For looking at a few iceoryx2 variants alone: `IPC_ONLY=ice-sleep,ice-spin-sleep` (the
+//! first measurement always runs), `IPC_SPIN_US=N` (the spin of the spin-then-sleep
+//! variants), `IPC_PROFILE_LOCAL=1` (the one-process `u64` loop for 5 s, for `perf record`).
 use criterion::Criterion;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use ipc_types::bus::{Bus, Topic};
@@ -402,7 +408,29 @@ enum Recv {
     InPlace,
     /// Sleep on the topic's listener until the message is there (`recv_timeout`).
     Sleep,
+    /// Poll for up to [`SPIN`], then sleep as `Sleep` (`set_spin`, `recv_timeout`).
+    SpinThenSleep,
 }
+
+impl Recv {
+    fn sleeps(self) -> bool {
+        matches!(self, Recv::Sleep | Recv::SpinThenSleep)
+    }
+}
+
+/// The work of the `-work` variants' echo before it replies (about a plant step).
+const WORK: Duration = Duration::from_micros(20);
+
+fn spin() -> Duration {
+    std::env::var("IPC_SPIN_US")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .map(Duration::from_micros)
+        .unwrap_or(SPIN)
+}
+
+/// The spin of `Recv::SpinThenSleep`.
+const SPIN: Duration = Duration::from_micros(50);
 
 /// Topics on which the publisher does not notify (no event service), with the same queue
 /// depth and service settings as the real ones.
@@ -410,17 +438,20 @@ const QUIET_OUT: Topic = Topic::ControllerTiming;
 const QUIET_BACK: Topic = Topic::PlantTiming;
 
 /// The echo side of an iceoryx2 variant: `A` in on `out`, `B` back on `back`.
-fn ice_echo<A: Msg, B: Msg>(run: &str, out: Topic, back: Topic, recv: Recv) {
+fn ice_echo<A: Msg, B: Msg>(run: &str, out: Topic, back: Topic, recv: Recv, work: Duration) {
     let bus = Bus::new(run, "echo").unwrap();
     let ping = bus.subscriber::<A>(out).unwrap();
     let pong = bus.publisher::<B>(back).unwrap();
+    if recv == Recv::SpinThenSleep {
+        ping.set_spin(spin());
+    }
     let mut reply = B::default();
     let mut msg = A::default();
     loop {
         let tick = match recv {
             Recv::Copy => ping.recv_into(&mut msg).unwrap().then(|| msg.tick()),
             Recv::InPlace => ping.recv_with(|a| a.tick()).unwrap(),
-            Recv::Sleep => ping
+            Recv::Sleep | Recv::SpinThenSleep => ping
                 .recv_timeout(&mut msg, Duration::from_secs(1))
                 .unwrap()
                 .then(|| msg.tick()),
@@ -428,12 +459,27 @@ fn ice_echo<A: Msg, B: Msg>(run: &str, out: Topic, back: Topic, recv: Recv) {
         match tick {
             Some(STOP) => return,
             Some(t) => {
+                let t0 = Instant::now();
+                while t0.elapsed() < work {
+                    std::hint::spin_loop();
+                }
                 reply.set_tick(t);
                 pong.send(&reply).unwrap();
             }
-            None if recv == Recv::Sleep => {}
+            None if recv.sleeps() => {}
             None => std::hint::spin_loop(),
         }
+    }
+}
+
+/// False when `IPC_ONLY` (a comma-separated list of iceoryx2 variants, e.g.
+/// `ice-sleep,ice-spin-sleep`) is set and does not name `variant`; with `IPC_ONLY` set the
+/// floor and one-process variants are skipped too. For looking at a few variants alone; the
+/// full run prints them all.
+fn selected(variant: &str) -> bool {
+    match std::env::var("IPC_ONLY") {
+        Ok(only) => only.split(',').any(|v| v == variant),
+        Err(_) => true,
     }
 }
 
@@ -444,14 +490,26 @@ fn ice_run(variant: &str) -> String {
 /// Runs the child of iceoryx2 `variant`.
 fn ice_echo_variant(variant: &str) {
     let run = ice_run(variant);
+    let (q_out, q_back) = (QUIET_OUT, QUIET_BACK);
+    let (out, back) = (Topic::Actuation, Topic::Sensors);
     match variant {
-        "ice-copy" => ice_echo::<Actuation, SensorFrame>(&run, QUIET_OUT, QUIET_BACK, Recv::Copy),
-        "ice-in-place" => {
-            ice_echo::<Actuation, SensorFrame>(&run, QUIET_OUT, QUIET_BACK, Recv::InPlace)
+        "ice-copy" => {
+            ice_echo::<Actuation, SensorFrame>(&run, q_out, q_back, Recv::Copy, Duration::ZERO)
         }
-        "ice-u64" => ice_echo::<u64, u64>(&run, QUIET_OUT, QUIET_BACK, Recv::Copy),
+        "ice-in-place" => {
+            ice_echo::<Actuation, SensorFrame>(&run, q_out, q_back, Recv::InPlace, Duration::ZERO)
+        }
+        "ice-u64" => ice_echo::<u64, u64>(&run, q_out, q_back, Recv::Copy, Duration::ZERO),
+        "ice-u64-notify" => ice_echo::<u64, u64>(&run, out, back, Recv::Copy, Duration::ZERO),
         "ice-sleep" => {
-            ice_echo::<Actuation, SensorFrame>(&run, Topic::Actuation, Topic::Sensors, Recv::Sleep)
+            ice_echo::<Actuation, SensorFrame>(&run, out, back, Recv::Sleep, Duration::ZERO)
+        }
+        "ice-spin-sleep" => {
+            ice_echo::<Actuation, SensorFrame>(&run, out, back, Recv::SpinThenSleep, Duration::ZERO)
+        }
+        "ice-sleep-work" => ice_echo::<Actuation, SensorFrame>(&run, out, back, Recv::Sleep, WORK),
+        "ice-spin-sleep-work" => {
+            ice_echo::<Actuation, SensorFrame>(&run, out, back, Recv::SpinThenSleep, WORK)
         }
         _ => unreachable!("unknown iceoryx2 variant {variant}"),
     }
@@ -459,9 +517,15 @@ fn ice_echo_variant(variant: &str) {
 
 /// The measuring side of an iceoryx2 variant.
 fn ice_measure<A: Msg, B: Msg>(variant: &str, name: &str, out: Topic, back: Topic, recv: Recv) {
+    if !selected(variant) {
+        return;
+    }
     let bus = Bus::new(&ice_run(variant), "bench").unwrap();
     let ping = bus.publisher::<A>(out).unwrap();
     let pong = bus.subscriber::<B>(back).unwrap();
+    if recv == Recv::SpinThenSleep {
+        pong.set_spin(spin());
+    }
     let mut child = spawn(variant, &[]);
     ping.wait_for_subscribers(1, Duration::from_secs(20))
         .unwrap();
@@ -474,14 +538,14 @@ fn ice_measure<A: Msg, B: Msg>(variant: &str, name: &str, out: Topic, back: Topi
             let got = match recv {
                 Recv::Copy => pong.recv_into(&mut b).unwrap().then(|| b.tick()),
                 Recv::InPlace => pong.recv_with(|b| b.tick()).unwrap(),
-                Recv::Sleep => pong
+                Recv::Sleep | Recv::SpinThenSleep => pong
                     .recv_timeout(&mut b, Duration::from_secs(5))
                     .unwrap()
                     .then(|| b.tick()),
             };
             match got {
                 Some(t) if t == tick => return,
-                _ if recv != Recv::Sleep => std::hint::spin_loop(),
+                _ if !recv.sleeps() => std::hint::spin_loop(),
                 _ => {}
             }
         }
@@ -495,6 +559,9 @@ fn ice_measure<A: Msg, B: Msg>(variant: &str, name: &str, out: Topic, back: Topi
 /// it, so no cache line moves between cores. `IPC_PROFILE_LOCAL=1` runs only the `u64` loop,
 /// for 5 s, for `perf record`.
 fn ice_local<T: Msg>(name: &str, recv: Recv) {
+    if std::env::var_os("IPC_ONLY").is_some() {
+        return;
+    }
     let run = format!("{RUN_ID}-local{}", std::process::id());
     let bus = Bus::new(&run, "bench").unwrap();
     let out = bus.publisher::<T>(QUIET_OUT).unwrap();
@@ -541,8 +608,17 @@ fn ice_variants() {
     let name = "iceoryx2, u64 both ways, no notify, copied out";
     ice_measure::<u64, u64>("ice-u64", name, out, back, Recv::Copy);
     let (out, back) = (Topic::Actuation, Topic::Sensors);
+    let name = "iceoryx2, u64 both ways, notify on each send, polled";
+    ice_measure::<u64, u64>("ice-u64-notify", name, out, back, Recv::Copy);
     let name = "iceoryx2, Actuation / SensorFrame, notify, both sides sleep on the listener";
     ice_measure::<Actuation, SensorFrame>("ice-sleep", name, out, back, Recv::Sleep);
+    let name = "iceoryx2, Actuation / SensorFrame, notify, both sides poll up to 50 µs, then sleep";
+    ice_measure::<Actuation, SensorFrame>("ice-spin-sleep", name, out, back, Recv::SpinThenSleep);
+    let name = "iceoryx2, Actuation / SensorFrame, notify, both sleep; the echo works 20 µs first";
+    ice_measure::<Actuation, SensorFrame>("ice-sleep-work", name, out, back, Recv::Sleep);
+    let name = "iceoryx2, Actuation / SensorFrame, notify, both poll 50 µs, then sleep; the echo works 20 µs first";
+    let recv = Recv::SpinThenSleep;
+    ice_measure::<Actuation, SensorFrame>("ice-spin-sleep-work", name, out, back, recv);
 }
 
 fn main() {
@@ -623,7 +699,9 @@ fn main() {
     let _ = child.wait();
     // The variants run after the echo above has stopped: a third spinning process on two cores
     // would share a core with one of the two measured.
-    floor_variants();
+    if std::env::var_os("IPC_ONLY").is_none() {
+        floor_variants();
+    }
     ice_variants();
     c.final_summary();
 }

@@ -261,6 +261,7 @@ impl Bus {
             topic,
             known_pids: Cell::new([0; MAX_KNOWN_PUBLISHERS]),
             known_len: Cell::new(0),
+            spin: Cell::new(Duration::ZERO),
         })
     }
 }
@@ -349,6 +350,8 @@ pub struct Inbox<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> {
     /// so that the next liveness check can look at them without listing (which allocates).
     known_pids: Cell<[i32; MAX_KNOWN_PUBLISHERS]>,
     known_len: Cell<usize>,
+    /// How long [`Inbox::recv_timeout`] polls before it sleeps ([`Inbox::set_spin`]).
+    spin: Cell<Duration>,
 }
 
 /// Publishers whose process ids an [`Inbox`] remembers for its allocation-free liveness check.
@@ -398,8 +401,23 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     /// sleeps on the topic's listener until a publisher notifies (each send does, after the
     /// sample is delivered, so a sample never waits for a wake-up that came before it); on the
     /// others it polls every millisecond. Returns early (false) once SIGINT or SIGTERM arrived.
+    ///
+    /// With a spin set ([`Inbox::set_spin`]) it first polls for up to that long, and sleeps
+    /// only if nothing came.
     pub fn recv_timeout(&self, out: &mut T, timeout: Duration) -> Result<bool, RecvFailed> {
         let t0 = Instant::now();
+        let spin = self.spin.get().min(timeout);
+        if !spin.is_zero() {
+            loop {
+                if self.recv_into(out)? {
+                    return Ok(true);
+                }
+                if t0.elapsed() >= spin {
+                    break;
+                }
+                core::hint::spin_loop();
+            }
+        }
         loop {
             if self.recv_into(out)? {
                 return Ok(true);
@@ -424,6 +442,17 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
                 None => std::thread::sleep(left.min(Duration::from_millis(1))),
             }
         }
+    }
+
+    /// Makes [`Inbox::recv_timeout`] poll for up to `spin` before it sleeps on the listener
+    /// (0, the default: it sleeps at once). A reply that comes within `spin` is taken without
+    /// a wake-up, at the price of a core busy for up to `spin` per wait. No process sets it:
+    /// on this 2-core machine under load the `ipc_roundtrip` bench measured the round trip
+    /// worse with a 50 µs spin on both sides than sleeping at once (p50 about 130 µs against
+    /// 31–34 µs; README, "IPC round trip, issue 21"), since the spinning process holds the
+    /// core its woken partner would run on.
+    pub fn set_spin(&self, spin: Duration) {
+        self.spin.set(spin);
     }
 
     /// True when a message is waiting (it stays queued).
