@@ -179,6 +179,8 @@ pub struct PlanReport {
     pub qp_time: Duration,
     /// Wall time building the QPs (linearisation and assembly).
     pub build_time: Duration,
+    /// Clarabel interior-point iterations, summed over the subproblems.
+    pub qp_iterations: u32,
     /// Smallest exact footprint clearance along the returned path (dense check) [m].
     pub min_clearance: f64,
     /// Path length (travelled distance) [m].
@@ -892,6 +894,7 @@ impl HighLevelPlanner {
         rep.out_of_time = res.out_of_time;
         rep.qp_time = res.qp_time;
         rep.build_time = res.build_time;
+        rep.qp_iterations = res.qp_iterations as u32;
         if let Some((traj, j)) = res.best {
             rep.source = PathSource::Optimised;
             rep.objective = j;

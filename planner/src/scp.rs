@@ -120,6 +120,8 @@ pub struct ScpOutcome {
     pub qp_time: std::time::Duration,
     /// Wall time spent building the subproblems (linearisation, assembly).
     pub build_time: std::time::Duration,
+    /// Clarabel interior-point iterations, summed over the subproblems.
+    pub qp_iterations: usize,
 }
 
 // Scales of the trust region at ratio 1 (also the units of the step norm).
@@ -472,6 +474,7 @@ pub fn solve(
         out_of_time: false,
         qp_time: std::time::Duration::ZERO,
         build_time: std::time::Duration::ZERO,
+        qp_iterations: 0,
     };
     let sim = resimulate(start, &cur, l);
     if let Some(j) = feasible(&sim) {
@@ -853,6 +856,7 @@ pub fn solve(
         };
         solver.solve();
         out.qp_time += t_qp.elapsed();
+        out.qp_iterations += solver.solution.iterations as usize;
 
         let st = solver.solution.status;
         if !matches!(st, SolverStatus::Solved | SolverStatus::AlmostSolved) {

@@ -430,11 +430,17 @@ impl HybridAStar {
                 let n = jx as usize * self.hny + jy as usize;
                 let nd = d + w * hres;
                 if nd < self.hgrid[n] {
-                    let cx = self.b.x_min + ((jx - hpad) as f64 + 0.5) * hres;
-                    let cy = self.b.y_min + ((jy - hpad) as f64 + 0.5) * hres;
-                    match self.cell(cx, cy, res) {
-                        Some(f) if self.dfield[f] >= limit => {}
-                        _ => continue,
+                    // With HK = 1 the heuristic cell is the search cell of the same index (its
+                    // centre's cell); else the search cell holding the heuristic cell's centre.
+                    let blocked = if HK == 1 {
+                        self.dfield[n] < limit
+                    } else {
+                        let cx = self.b.x_min + ((jx - hpad) as f64 + 0.5) * hres;
+                        let cy = self.b.y_min + ((jy - hpad) as f64 + 0.5) * hres;
+                        !matches!(self.cell(cx, cy, res), Some(f) if self.dfield[f] >= limit)
+                    };
+                    if blocked {
+                        continue;
                     }
                     self.hgrid[n] = nd;
                     self.dij.push(Open(nd, n as u32));
