@@ -515,14 +515,11 @@ pub fn solve(
         verbose: false,
         max_iter: 60,
         // The QP is a local model inside a trust region: its solution is needed to a few
-        // digits only (measured: 1e-4 / 1e-5 took 10 % fewer interior-point iterations than
-        // 1e-5 / 1e-6, the same converged objectives to 1e-4 relative; 1e-3 / 1e-4 another
-        // 8 % fewer on the six planner scenarios, 247 -> 227, in the same subproblem counts,
-        // objectives within 0.03 %; a gap of 1e-3 with feasibility 1e-5 took narrow_passage
-        // one subproblem more).
-        tol_gap_abs: 1e-3,
-        tol_gap_rel: 1e-3,
-        tol_feas: 1e-4,
+        // digits only (measured: 10 % fewer interior-point iterations than 1e-5 / 1e-6, the
+        // same converged objectives to 1e-4 relative).
+        tol_gap_abs: 1e-4,
+        tol_gap_rel: 1e-4,
+        tol_feas: 1e-5,
         // Small, well-scaled QPs on a loaded machine: one thread, no iterative refinement
         // (measured: the same iterates and objectives, ~30 % less time per QP).
         max_threads: 1,
