@@ -16,6 +16,12 @@ use tests::*;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
+/// The two tests run one at a time: `free_port` lets its port go before truck-sim binds it, and
+/// the other test's `bind(":0")` could be handed that same port in between (seen once in
+/// session 15: the run exited 2 on "address in use" and the client, connected to the other
+/// test's listener, was reset when that test ended).
+static PORTS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// A port nobody listens on now.
 fn free_port() -> u16 {
     let l = TcpListener::bind("127.0.0.1:0").expect("a free port");
@@ -130,6 +136,7 @@ const STATIC_SUB: u32 = 8;
 
 #[test]
 fn a_client_subscribes_to_one_channel_of_a_realtime_run_and_gets_run_mcaps_bytes() {
+    let _one_at_a_time = PORTS.lock().unwrap_or_else(|e| e.into_inner());
     let dir = out_dir("foxglove-live");
     let file = short_straight(&out_dir("foxglove-live-scenario"), 4.0);
     let port = free_port();
@@ -302,6 +309,7 @@ fn same_messages(what: &str, live: &[(u64, Vec<u8>)], file: &[(u64, Vec<u8>)]) {
 /// reason on stderr.
 #[test]
 fn an_address_in_use_stops_the_run_with_exit_2() {
+    let _one_at_a_time = PORTS.lock().unwrap_or_else(|e| e.into_inner());
     let taken = TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = taken.local_addr().unwrap().to_string();
     let dir = out_dir("foxglove-in-use");
