@@ -174,16 +174,13 @@ impl LowLevelMpc {
                 &self.qzero[..hi]
             };
             for i in ns..hi {
+                // Without a branch per term: a zero q gives a zero w2 and a zero product, and
+                // adding a zero leaves the bits of a sum that started at +0 as they are (the
+                // branch that skipped those terms added nothing either).
                 let q = [qa[i], qb[i], qc[i], qd[i]];
-                let mut w2 = [0.0f64; 4];
-                let mut gi = self.qp.g[i];
-                for t in 0..4 {
-                    if q[t] != 0.0 {
-                        w2[t] = 2.0 * wt[t] * q[t];
-                        gi += w2[t] * e0[t];
-                    }
-                }
-                self.qp.g[i] = gi;
+                let w2: [f64; 4] = core::array::from_fn(|t| 2.0 * wt[t] * q[t]);
+                self.qp.g[i] =
+                    self.qp.g[i] + w2[0] * e0[0] + w2[1] * e0[1] + w2[2] * e0[2] + w2[3] * e0[3];
                 // Zipped slices of one length: no bounds checks, so the loop vectorises; each
                 // element still adds the four terms in the order lateral … speed.
                 let row = &mut self.qp.h[i * cn + i..i * cn + hi];

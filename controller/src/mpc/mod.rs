@@ -870,15 +870,22 @@ impl LowLevelMpc {
             } else {
                 ns + 3 * (self.block_of[k - 1] + 1)
             };
-            // Only the states the output carries.
-            for i in [ix::X, ix::Y, ix::V, ix::PSI] {
-                let row = &self.gmat[(k * NX + i) * cn + ns..(k * NX + i) * cn + hi];
-                let mut s = 0.0;
-                for (a, b) in row.iter().zip(self.sol[ns..hi].iter()) {
-                    s += a * b;
+            // Only the states the output carries: four sums side by side (each in its own
+            // order, the same as one after the other), so they do not wait on each other.
+            let rows = [ix::X, ix::Y, ix::V, ix::PSI].map(|i| {
+                let off = (k * NX + i) * cn;
+                &self.gmat[off + ns..off + hi]
+            });
+            let mut s = [0.0f64; 4];
+            for (j, &z) in self.sol[ns..hi].iter().enumerate() {
+                for (sl, row) in s.iter_mut().zip(&rows) {
+                    *sl += row[j] * z;
                 }
-                x[i] += s;
             }
+            x[ix::X] += s[0];
+            x[ix::Y] += s[1];
+            x[ix::V] += s[2];
+            x[ix::PSI] += s[3];
             out.predicted[k] = PredictedPoint {
                 x: x[ix::X],
                 y: x[ix::Y],
