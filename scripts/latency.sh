@@ -4,6 +4,7 @@
 #   scripts/latency.sh [SCENARIO.toml] [--out DIR]     # default: scenarios/one_obstacle.toml
 #   scripts/latency.sh --soak [--out DIR]              # the 10-minute soak (scripts/soak_10min.toml)
 #   scripts/latency.sh --by-hand [SCENARIO.toml]       # the three processes without truck-sim
+#   scripts/latency.sh --cpu N [SCENARIO.toml]         # controller and cyclictest both on CPU N
 #
 # Installs rt-tests (cyclictest) with apt-get when it is missing, starts cyclictest at the
 # controller's SCHED_FIFO priority ([controller.realtime] fifo_priority of config/defaults/controller.toml)
@@ -15,6 +16,10 @@
 # SCHED_OTHER and the comparison still holds, at other figures. --by-hand starts planner,
 # controller and plant-sim directly (as in README "Each binary can be started by hand"), so no
 # recorder runs beside them, and reads the figures from their summaries.
+# --cpu N pins the controller (a copy of the scenario with [controller.realtime] cpu = N, in the
+# output folder) and cyclictest (-a N) to the same CPU: on this 2-vCPU VM a bare loop with the
+# controller's own sleep and measurement gave cyclictest's figures on the same CPU and up to
+# 2.4x them on the other one (session 15), so an unpinned comparison mostly compares CPUs.
 # Exit code: 0 when both ran, 1 when the run did not complete, 2 when something is missing.
 set -eu
 cd "$(dirname "$0")/.."
@@ -22,12 +27,14 @@ cd "$(dirname "$0")/.."
 scenario=scenarios/one_obstacle.toml
 out=""
 by_hand=0
+cpu=""
 while [ $# -gt 0 ]; do
     case "$1" in
         --soak) scenario=scripts/soak_10min.toml ;;
         --by-hand) by_hand=1 ;;
         --out) out="$2"; shift ;;
-        -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+        --cpu) cpu="$2"; shift ;;
+        -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
         *) scenario="$1" ;;
     esac
     shift
@@ -47,9 +54,22 @@ rate=$(sed -n 's/^rate_hz *= *\([0-9.]*\).*/\1/p' config/defaults/controller.tom
 interval_us=$(awk -v r="$rate" 'BEGIN { printf "%d", 1e6 / r }')
 mkdir -p "$out"
 hist="$out/cyclictest.hist"
+aff=""
+if [ -n "$cpu" ]; then
+    case "$cpu" in *[!0-9]*|"") echo "latency.sh: --cpu wants a CPU number, got '$cpu'" >&2; exit 2 ;; esac
+    if grep -q '^\[controller\.realtime\]' "$scenario"; then
+        echo "latency.sh: $scenario has its own [controller.realtime]; set cpu there instead" >&2
+        exit 2
+    fi
+    copy="$out/${name}_cpu$cpu.toml"
+    { cat "$scenario"; printf '\n[controller.realtime]\ncpu = %s\n' "$cpu"; } >"$copy"
+    scenario="$copy"
+    aff="-a $cpu"
+fi
 
 # -m mlockall, -p priority, -i period, -h histogram up to 20 ms in 1 µs buckets, -q summary only.
-cyclictest -m -p "$prio" -i "$interval_us" -h 20000 -q >"$hist" 2>"$out/cyclictest.err" &
+# shellcheck disable=SC2086 # $aff is empty or "-a N"
+cyclictest -m -p "$prio" -i "$interval_us" $aff -h 20000 -q >"$hist" 2>"$out/cyclictest.err" &
 cyc=$!
 status=0
 if [ "$by_hand" -eq 1 ]; then
