@@ -97,19 +97,32 @@ fn measure(name: &str, mut round_trip: impl FnMut(u64)) {
         tick += 1;
         round_trip(tick);
     }
-    let mut samples: Vec<u64> = (0..SAMPLES)
+    let mut samples = timed(&mut tick, &mut round_trip);
+    print_percentiles(name, &mut samples, 2);
+}
+
+/// `SAMPLES` timed calls of `round_trip` [ns], with the ticks after `tick`.
+fn timed(tick: &mut u64, round_trip: &mut impl FnMut(u64)) -> Vec<u64> {
+    (0..SAMPLES)
         .map(|_| {
-            tick += 1;
+            *tick += 1;
             let t0 = Instant::now();
-            round_trip(tick);
+            round_trip(*tick);
             t0.elapsed().as_nanos() as u64
         })
-        .collect();
+        .collect()
+}
+
+/// `NAME over N samples: p50 …, p99 …, max …` in µs, p50 and p99 with `digits` decimals.
+fn print_percentiles(name: &str, samples: &mut [u64], digits: usize) {
     samples.sort_unstable();
     let q = |p: f64| samples[((samples.len() - 1) as f64 * p) as usize] as f64 / 1000.0;
     println!(
-        "{name} over {SAMPLES} samples: p50 {:.2} µs, p99 {:.2} µs, max {:.1} µs",
+        "{name} over {} samples: p50 {:.*} µs, p99 {:.*} µs, max {:.1} µs",
+        samples.len(),
+        digits,
         q(0.5),
+        digits,
         q(0.99),
         q(1.0)
     );
@@ -676,22 +689,8 @@ fn main() {
             })
         },
     );
-    let mut samples: Vec<u64> = (0..20_000)
-        .map(|_| {
-            tick += 1;
-            let t0 = Instant::now();
-            round_trip(tick);
-            t0.elapsed().as_nanos() as u64
-        })
-        .collect();
-    samples.sort_unstable();
-    let q = |p: f64| samples[((samples.len() - 1) as f64 * p) as usize] as f64 / 1000.0;
-    println!(
-        "iceoryx2 round trip over 20000 samples: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
-        q(0.5),
-        q(0.99),
-        q(1.0)
-    );
+    let mut samples = timed(&mut tick, &mut round_trip);
+    print_percentiles("iceoryx2 round trip", &mut samples, 1);
     let _ = ping.send(&Actuation {
         tick: u64::MAX,
         ..Default::default()
