@@ -590,6 +590,17 @@ impl LowLevelMpc {
         &self.qp
     }
 
+    /// Overrides the QP solver's candidate list length ([`qp::ActiveSetSolver::candidates`]),
+    /// e.g. to compare it with the plain most-violated rule (`0`) on the same ticks.
+    pub fn set_qp_candidates(&mut self, k: usize) {
+        self.solver.candidates = k;
+    }
+
+    /// Where the last QP solve of the last tick spent its work.
+    pub fn solver_stats(&self) -> qp::SolveStats {
+        self.solver.stats()
+    }
+
     /// Radius of each footprint circle [m] and their offsets ahead of the rear axle [m].
     pub fn footprint_circles(&self) -> (f64, &[f64]) {
         (self.circle_r, &self.circle_off)

@@ -27,6 +27,14 @@
 //! constraints. Every row carries a column span `[lo, hi)` of its non-zeros, so bound and rate rows
 //! cost O(1) instead of O(n), and rows are screened: a row whose last slack exceeds
 //! `‖aᵢ‖ · (distance the iterate travelled since)` cannot be violated and is not re-evaluated.
+//! A full scan over the rows also keeps the next [`MAX_CANDIDATES`] most violated rows as
+//! candidates: the following steps evaluate only these and take the most violated of them, and
+//! scan all rows again when none is violated any more or the best of them is less violated
+//! than the most violated row left out of the list was. On the hardest problems of the shipped
+//! scenarios (60-110 active-set changes over 370-450 rows, many of which stay within reach of
+//! the iterate, so the screening keeps few out) this evaluates 2-3x fewer rows for 0-10 % more
+//! steps: busy_road tick 846 20 367 → 6 978 evaluations, 104 → 110 steps; method1 tick 716
+//! 10 845 → 4 681, 67 → 73 (session 16, `benches/examples/qp_trace.rs`).
 //! At the end the optimum of the final active set is recomputed in closed form (a polish step
 //! that removes round-off accumulated over many steps; kept only when feasible and not worse).
 //!
@@ -262,6 +270,40 @@ pub struct ActiveSetSolver {
     objective_at_x: Option<f64>,
     /// Feasibility tolerance on `aᵢ·z − bᵢ`, relative to `1 + |bᵢ|`.
     pub feas_tol: f64,
+    /// Violated rows a full scan keeps besides the most violated one (at most
+    /// [`MAX_CANDIDATES`]; 0: every step scans all rows). The next steps take the most violated
+    /// of these, evaluated again, and scan all rows only when none of them is violated any
+    /// more or the most violated of them is less violated than the most violated row left out
+    /// of the list was at the scan (the optimum is the same; only the order in which rows are
+    /// added changes).
+    pub candidates: usize,
+    /// The most violated scaled slack at the last full scan among the rows not kept: a
+    /// candidate now less violated than that is not taken (a row outside the list may be worse).
+    cand_out: f64,
+    /// The candidate list, most violated first at the scan (`cand_v`: scaled slack).
+    cand: [usize; MAX_CANDIDATES + 1],
+    cand_v: [f64; MAX_CANDIDATES + 1],
+    n_cand: usize,
+    stats: SolveStats,
+}
+
+/// Capacity of [`ActiveSetSolver::candidates`].
+pub const MAX_CANDIDATES: usize = 15;
+
+/// Where the last solve's work went ([`ActiveSetSolver::stats`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolveStats {
+    /// Candidate rows taken from the warm-start hint (each is then added, or found linearly
+    /// dependent and excluded).
+    pub hinted_adds: u32,
+    /// Candidate rows found by a scan over all rows or taken from its candidate list.
+    pub scanned_adds: u32,
+    /// Active rows dropped (a partial or a dual-only step, or a dependent row undone).
+    pub drops: u32,
+    /// Scans over all rows.
+    pub scans: u32,
+    /// Row evaluations `aᵢ·x` (the screening skips the others).
+    pub row_evals: u32,
 }
 
 impl ActiveSetSolver {
@@ -296,7 +338,18 @@ impl ActiveSetSolver {
             r_norm: 1.0,
             objective_at_x: None,
             feas_tol: 1e-9,
+            candidates: MAX_CANDIDATES,
+            cand_out: 0.0,
+            cand: [0; MAX_CANDIDATES + 1],
+            cand_v: [0.0; MAX_CANDIDATES + 1],
+            n_cand: 0,
+            stats: SolveStats::default(),
         }
+    }
+
+    /// Where the last solve's work went.
+    pub fn stats(&self) -> SolveStats {
+        self.stats
     }
 
     /// The last solution (`n` entries of the last solved problem).
@@ -358,6 +411,9 @@ impl ActiveSetSolver {
         self.q = 0;
         self.r_norm = 1.0;
         self.objective_at_x = None;
+        self.stats = SolveStats::default();
+        self.n_cand = 0;
+        let kc = self.candidates.min(MAX_CANDIDATES);
 
         // Cholesky H = L Lᵀ (lower, row-major: every inner product runs along two rows).
         for i in 0..n {
@@ -425,6 +481,7 @@ impl ActiveSetSolver {
             // Step 1: the most violated row (hinted rows first).
             let mut ip = usize::MAX;
             let mut worst = 0.0;
+            let mut hinted = false;
             while hint_pos < hint_len {
                 let key = self.hint[hint_pos];
                 hint_pos += 1;
@@ -435,11 +492,47 @@ impl ActiveSetSolver {
                     let si = self.eval_row(qp, i, travel);
                     if si < -self.feas_tol * (1.0 + qp.b[i].abs()) {
                         ip = i;
+                        hinted = true;
                         break;
                     }
                 }
             }
+            // Then the most violated candidate of the last full scan (the others stay listed
+            // while violated).
+            if ip == usize::MAX && self.n_cand > 0 {
+                let nc = self.n_cand;
+                self.n_cand = 0;
+                for c in 0..nc {
+                    let i = self.cand[c];
+                    if self.is_active[i] || self.excluded[i] {
+                        continue;
+                    }
+                    let si = self.eval_row(qp, i, travel);
+                    let scale = 1.0 + qp.b[i].abs();
+                    if si < -self.feas_tol * scale {
+                        let scaled = si / scale;
+                        if scaled < worst {
+                            if ip != usize::MAX {
+                                self.cand[self.n_cand] = ip;
+                                self.n_cand += 1;
+                            }
+                            worst = scaled;
+                            ip = i;
+                        } else {
+                            self.cand[self.n_cand] = i;
+                            self.n_cand += 1;
+                        }
+                    }
+                }
+                if ip != usize::MAX && worst > self.cand_out {
+                    // Less violated than a row left out of the list was: scan all rows.
+                    ip = usize::MAX;
+                }
+            }
             if ip == usize::MAX {
+                self.stats.scans += 1;
+                self.n_cand = 0;
+                self.cand_out = 0.0;
                 for i in 0..m {
                     if travel < self.reach[i] {
                         continue;
@@ -448,15 +541,44 @@ impl ActiveSetSolver {
                     let scale = 1.0 + qp.b[i].abs();
                     if si < -self.feas_tol * scale {
                         let scaled = si / scale;
-                        if scaled < worst {
-                            worst = scaled;
-                            ip = i;
+                        // Keep the kc + 1 most violated, most violated first (on a tie the
+                        // earlier row).
+                        let mut p = self.n_cand;
+                        if p < kc + 1 || scaled < self.cand_v[p - 1] {
+                            if p == kc + 1 {
+                                p -= 1;
+                                self.cand_out = self.cand_out.min(self.cand_v[p]);
+                            } else {
+                                self.n_cand += 1;
+                            }
+                            while p > 0 && scaled < self.cand_v[p - 1] {
+                                self.cand[p] = self.cand[p - 1];
+                                self.cand_v[p] = self.cand_v[p - 1];
+                                p -= 1;
+                            }
+                            self.cand[p] = i;
+                            self.cand_v[p] = scaled;
+                        } else {
+                            self.cand_out = self.cand_out.min(scaled);
                         }
+                    }
+                }
+                if self.n_cand > 0 {
+                    ip = self.cand[0];
+                    self.n_cand -= 1;
+                    for c in 0..self.n_cand {
+                        self.cand[c] = self.cand[c + 1];
+                        self.cand_v[c] = self.cand_v[c + 1];
                     }
                 }
             }
             if ip == usize::MAX {
                 break 'outer;
+            }
+            if hinted {
+                self.stats.hinted_adds += 1;
+            } else {
+                self.stats.scanned_adds += 1;
             }
             if !self.s[ip].is_finite() {
                 return self.finish(qp, QpStatus::NonFinite, iterations);
@@ -571,6 +693,7 @@ impl ActiveSetSolver {
     /// row's first evaluation of this solve).
     #[inline]
     fn eval_row(&mut self, qp: &DenseQp, i: usize, travel: f64) -> f64 {
+        self.stats.row_evals += 1;
         let (lo, hi) = (qp.lo[i], qp.hi[i]);
         let r = &qp.a[i * self.cap_n + lo..i * self.cap_n + hi];
         let x = &self.x[lo..hi];
@@ -721,6 +844,7 @@ impl ActiveSetSolver {
         if k >= q {
             return;
         }
+        self.stats.drops += 1;
         let removed = self.active[k];
         if removed < self.is_active.len() {
             self.is_active[removed] = false;
@@ -729,15 +853,15 @@ impl ActiveSetSolver {
         for i in k..q - 1 {
             self.active[i] = self.active[i + 1];
             self.u[i] = self.u[i + 1];
-            for row in 0..q {
-                self.r[row * cn + i] = self.r[row * cn + i + 1];
-            }
         }
         self.active[q - 1] = self.active[q];
         self.u[q - 1] = self.u[q];
         self.u[q] = 0.0;
+        // Columns k+1..q of R move one to the left, row by row (contiguous).
         for row in 0..q {
-            self.r[row * cn + q - 1] = 0.0;
+            let base = row * cn;
+            self.r.copy_within(base + k + 1..base + q, base + k);
+            self.r[base + q - 1] = 0.0;
         }
         let q = q - 1;
         self.q = q;
@@ -943,6 +1067,86 @@ mod tests {
         assert!((x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12);
         let cold = ActiveSetSolver::new(2, 2).solve(&a, 50, false);
         assert!((warm.objective - cold.objective).abs() < 1e-12);
+    }
+
+    /// A projection onto a polytope of many half-spaces cutting near the unconstrained
+    /// minimum: `min ½‖z − c‖²` with `n` variables and `m` rows `aᵢ·z ≤ 1` (random unit
+    /// `aᵢ`), `c` far outside, so many rows are violated at the start.
+    fn polytope(seed: u64, n: usize, m: usize) -> DenseQp {
+        let mut st = seed;
+        let mut next = move || {
+            st = st
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (st >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut qp = DenseQp::new(n, m);
+        qp.reset(n);
+        for i in 0..n {
+            qp.h_add(i, i, 1.0);
+            qp.g[i] = -3.0 * next();
+        }
+        for _ in 0..m {
+            let r = qp.push_row(0, n, 1.0).unwrap();
+            let row = qp.row_mut(r);
+            for v in row.iter_mut() {
+                *v = next();
+            }
+            let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+            row.iter_mut().for_each(|v| *v /= norm);
+        }
+        qp
+    }
+
+    #[test]
+    fn candidate_list_reaches_the_same_optimum_with_fewer_scans() {
+        // The candidate list changes only the order in which rows are added: the optimum (unique,
+        // H positive definite) agrees with the plain most-violated rule, KKT holds, and the
+        // full scans are fewer than the rows taken.
+        let (n, m) = (12, 300);
+        let mut fewer = 0;
+        for seed in 1..=20 {
+            let qp = polytope(seed, n, m);
+            let mut plain = ActiveSetSolver::new(n, m);
+            plain.candidates = 0;
+            let rp = plain.solve(&qp, 10_000, false);
+            let mut listed = ActiveSetSolver::new(n, m);
+            let rl = listed.solve(&qp, 10_000, false);
+            assert_eq!(
+                (rp.status, rl.status),
+                (QpStatus::Optimal, QpStatus::Optimal)
+            );
+            let (sp, sl) = (plain.stats(), listed.stats());
+            assert_eq!(
+                sp.scans,
+                sp.scanned_adds + 1,
+                "seed {seed}: one scan per row taken"
+            );
+            let dx = plain.solution()[..n]
+                .iter()
+                .zip(&listed.solution()[..n])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(dx < 1e-9, "seed {seed}: solutions differ by {dx:e}");
+            assert!(qp.max_violation(listed.solution()) < 1e-9, "seed {seed}");
+            assert!(listed.active_duals().iter().all(|&u| u >= -1e-12));
+            // Stationarity: H z + g + Σ uᵢ aᵢ = 0 over the active rows.
+            let z = listed.solution();
+            let mut grad: Vec<f64> = (0..n).map(|i| z[i] + qp.g[i]).collect();
+            for (&i, &u) in listed.active_rows().iter().zip(listed.active_duals()) {
+                for (gk, ak) in grad.iter_mut().zip(qp.row(i)) {
+                    *gk += u * ak;
+                }
+            }
+            assert!(grad.iter().all(|v| v.abs() < 1e-9), "seed {seed}: {grad:?}");
+            if sl.scans < sl.scanned_adds {
+                fewer += 1;
+            }
+        }
+        assert!(
+            fewer >= 10,
+            "the candidate list saved scans on {fewer} of 20 problems"
+        );
     }
 
     #[test]
