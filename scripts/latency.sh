@@ -20,6 +20,10 @@
 # output folder) and cyclictest (-a N) to the same CPU: on this 2-vCPU VM a bare loop with the
 # controller's own sleep and measurement gave cyclictest's figures on the same CPU and up to
 # 2.4x them on the other one (session 15), so an unpinned comparison mostly compares CPUs.
+# With --cpu N the rest of the run stays off CPU N: truck-sim does that itself for a pinned
+# controller (plant-sim, the planner and the recorder on the other CPUs), and --by-hand starts
+# plant-sim and the planner under taskset. Sharing CPU N with them added 5-15 µs to the
+# controller's median (session 16).
 # Exit code: 0 when both ran, 1 when the run did not complete, 2 when something is missing.
 set -eu
 cd "$(dirname "$0")/.."
@@ -34,7 +38,7 @@ while [ $# -gt 0 ]; do
         --by-hand) by_hand=1 ;;
         --out) out="$2"; shift ;;
         --cpu) cpu="$2"; shift ;;
-        -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
         *) scenario="$1" ;;
     esac
     shift
@@ -55,6 +59,7 @@ interval_us=$(awk -v r="$rate" 'BEGIN { printf "%d", 1e6 / r }')
 mkdir -p "$out"
 hist="$out/cyclictest.hist"
 aff=""
+rest=""
 if [ -n "$cpu" ]; then
     case "$cpu" in *[!0-9]*|"") echo "latency.sh: --cpu wants a CPU number, got '$cpu'" >&2; exit 2 ;; esac
     if grep -q '^\[controller\.realtime\]' "$scenario"; then
@@ -65,6 +70,8 @@ if [ -n "$cpu" ]; then
     { cat "$scenario"; printf '\n[controller.realtime]\ncpu = %s\n' "$cpu"; } >"$copy"
     scenario="$copy"
     aff="-a $cpu"
+    others=$(seq 0 $(($(nproc --all) - 1)) | grep -vx "$cpu" | paste -sd, -)
+    if [ -n "$others" ]; then rest="taskset -c $others"; fi
 fi
 
 # -m mlockall, -p priority, -i period, -h histogram up to 20 ms in 1 µs buckets, -q summary only.
@@ -74,11 +81,13 @@ cyc=$!
 status=0
 if [ "$by_hand" -eq 1 ]; then
     id="latency$$"
-    "$bin/planner" "$scenario" --run-id "$id" --realtime >"$out/planner.out" 2>"$out/planner.err" &
+    # shellcheck disable=SC2086 # $rest is empty or "taskset -c LIST"
+    $rest "$bin/planner" "$scenario" --run-id "$id" --realtime >"$out/planner.out" 2>"$out/planner.err" &
     pl=$!
     "$bin/controller" "$scenario" --run-id "$id" --realtime >"$out/controller.out" 2>"$out/controller.err" &
     ct=$!
-    "$bin/plant-sim" "$scenario" --run-id "$id" --realtime >"$out/plant-sim.out" 2>"$out/plant-sim.err" || status=$?
+    # shellcheck disable=SC2086
+    $rest "$bin/plant-sim" "$scenario" --run-id "$id" --realtime >"$out/plant-sim.out" 2>"$out/plant-sim.err" || status=$?
     wait "$ct" || status=$?
     wait "$pl" || status=$?
     tail -n 1 "$out/plant-sim.out" "$out/controller.out" "$out/planner.out" | tee "$out/summary.txt"
@@ -142,6 +151,11 @@ for who, p50, p99, mx in rows:
 c = r["controller"].get("wakeup_latency_us")
 if c and n and q(0.99):
     print(f"controller p99 / cyclictest p99 = {c['p99'] / q(0.99):.2f} (target <= 1.2)")
+    if q(0.5) > 2 * c["p50"] + 20:
+        # Same priority, same CPU, same period: the phases stay put for the whole run.
+        print(f"note: cyclictest's median ({q(0.5)} µs) is far above the controller's: its period "
+              "probably fell inside the controller's ticks (same SCHED_FIFO priority, same CPU, "
+              "same period), so it waited for them; this run gives no ratio, run it again")
 print(f"deadline misses {r['controller']['deadline_misses']}, controller allocations after init "
       f"{r['controller']['allocations_after_init']}, plant-sim {r['plant']['allocations_after_init']}")
 EOF

@@ -99,6 +99,39 @@ pub fn setup_realtime(priority: u32, lock_memory: bool, cpu: i32) -> RealtimeRep
     rep
 }
 
+/// Takes CPU `cpu` out of this process's affinity mask (inherited by the processes it starts
+/// afterwards), so that a controller pinned there has it to itself. Returns the CPUs left, or
+/// why the mask was not changed (`cpu` is the only CPU allowed, or not permitted).
+pub fn keep_off_cpu(cpu: usize) -> Result<Vec<usize>, String> {
+    // SAFETY: cpu_set_t is plain data; the CPU_* macros stay inside it.
+    unsafe {
+        let size = core::mem::size_of::<libc::cpu_set_t>();
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        if libc::sched_getaffinity(0, size, &mut set) != 0 {
+            return Err(format!(
+                "sched_getaffinity: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+        let max = 8 * size;
+        if cpu >= max || !libc::CPU_ISSET(cpu, &set) {
+            return Err(format!("CPU {cpu} is not in this process's affinity mask"));
+        }
+        libc::CPU_CLR(cpu, &mut set);
+        let left: Vec<usize> = (0..max).filter(|&c| libc::CPU_ISSET(c, &set)).collect();
+        if left.is_empty() {
+            return Err(format!("CPU {cpu} is the only CPU this process may use"));
+        }
+        if libc::sched_setaffinity(0, size, &set) != 0 {
+            return Err(format!(
+                "sched_setaffinity: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+        Ok(left)
+    }
+}
+
 /// Lowers this process's scheduling priority (the planner runs below the controller).
 pub fn lower_priority(nice: i32) {
     // SAFETY: plain syscall.
@@ -152,5 +185,64 @@ pub fn child_main<A>(
     if let Err(e) = run(&args) {
         eprintln!("{name}: {e}");
         std::process::exit(2);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn affinity() -> Vec<usize> {
+        // SAFETY: cpu_set_t is plain data.
+        unsafe {
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            let size = core::mem::size_of::<libc::cpu_set_t>();
+            assert_eq!(libc::sched_getaffinity(0, size, &mut set), 0);
+            (0..8 * size)
+                .filter(|&c| libc::CPU_ISSET(c, &set))
+                .collect()
+        }
+    }
+
+    fn set_affinity(cpus: &[usize]) {
+        // SAFETY: as above.
+        unsafe {
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            for &c in cpus {
+                libc::CPU_SET(c, &mut set);
+            }
+            let size = core::mem::size_of::<libc::cpu_set_t>();
+            assert_eq!(libc::sched_setaffinity(0, size, &set), 0);
+        }
+    }
+
+    #[test]
+    fn keep_off_cpu_takes_exactly_that_cpu_out() {
+        // The mask is per thread: this test's thread only, restored at the end.
+        let before = affinity();
+        let cpu = before[0];
+        match keep_off_cpu(cpu) {
+            Ok(left) => {
+                let expect: Vec<usize> = before.iter().copied().filter(|&c| c != cpu).collect();
+                assert_eq!(left, expect);
+                assert_eq!(affinity(), expect);
+                // A CPU no longer in the mask cannot be taken out again.
+                assert!(
+                    keep_off_cpu(cpu).is_err(),
+                    "CPU {cpu} is no longer in the mask"
+                );
+                set_affinity(&before);
+            }
+            Err(e) => {
+                // One CPU only: nothing is changed.
+                assert_eq!(before.len(), 1, "{e}");
+                assert_eq!(affinity(), before);
+            }
+        }
+        // The only CPU allowed cannot be taken out.
+        set_affinity(&[cpu]);
+        assert!(keep_off_cpu(cpu).is_err());
+        assert_eq!(affinity(), [cpu]);
+        set_affinity(&before);
     }
 }

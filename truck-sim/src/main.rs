@@ -602,6 +602,22 @@ fn run(args: &RunArgs) -> i32 {
             extra.push(i.clone());
         }
     }
+    // A controller pinned to a CPU (`[controller.realtime] cpu`) gets it to itself: this
+    // process (the recorder; set before any of its threads start, they inherit it) and the
+    // plant-sim and planner it starts stay on the others. Waking
+    // at the plant's phase on a CPU that plant-sim and the recorder also use added 5-15 µs to
+    // the controller's median wake-up latency against cyclictest's on the same CPU (session 16).
+    let rt_cpu = loaded.params.controller.realtime.cpu;
+    if realtime && rt_cpu >= 0 {
+        match process::keep_off_cpu(rt_cpu as usize) {
+            Ok(left) => eprintln!(
+                "realtime: the controller has CPU {rt_cpu} to itself; truck-sim, plant-sim and the planner run on CPUs {left:?}"
+            ),
+            Err(e) => eprintln!(
+                "realtime: warning: cannot keep the other processes off CPU {rt_cpu}: {e}"
+            ),
+        }
+    }
     // Before anything else starts: an address that cannot be bound ends it here.
     let live = args.foxglove.as_deref().map(|addr| {
         let l = live::Live::start(addr, &loaded, realtime).unwrap_or_else(|e| die(&e));
