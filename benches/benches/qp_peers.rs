@@ -32,6 +32,8 @@
 #[path = "common/clarabel_qp.rs"]
 mod clarabel_qp;
 mod common;
+#[path = "common/shadow.rs"]
+mod shadow;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
     SolverStatus,
@@ -39,10 +41,10 @@ use clarabel::solver::{
 use clarabel_qp::{to_clarabel, ClarabelQp};
 use common::record;
 use controller::mpc::qp::{ActiveSetSolver, DenseQp, QpStatus};
-use controller::mpc::{LowLevelMpc, MpcInput, MpcOutput};
-use controller::tick::{ControllerCore, TickOutput};
+use controller::mpc::MpcOutput;
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
-use ipc_types::{Actuation, SupervisorReason};
+use ipc_types::Actuation;
+use shadow::ShadowReplay;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -144,75 +146,37 @@ fn same_output(a: &MpcOutput, b: &MpcOutput) -> bool {
 /// ticks.
 fn record_qps(name: &'static str, out_qps: &mut Vec<Recorded>) -> usize {
     let rec = record(name, None);
-    let mut core = ControllerCore::new(&rec.loaded, true).expect("controller");
-    let mut shadow = LowLevelMpc::new(&rec.loaded.params).expect("mpc");
-    let mut out: Box<TickOutput> = Box::default();
-    let mut sout: Box<MpcOutput> = Box::default();
-    let mut engaged = false;
-    let mut next = 0;
+    let mut replay = ShadowReplay::new(&rec);
     let mut solved = 0usize;
     let mut prev: Option<DenseQp> = None;
-    for f in &rec.frames {
-        core.step(f, &mut out);
-        match core.mpc_output() {
-            Some(m) => {
-                let st = &out.state;
-                if !engaged {
-                    // The core's take-over seed (`ControllerCore::follow`).
-                    let seed = Actuation {
-                        vref_mps: st.estimate.pose.speed,
-                        curvature_demand_1pm: st.estimate.curvature,
-                        ..Default::default()
-                    };
-                    shadow.set_last_command(&seed, 0.0, 0.0);
-                    engaged = true;
-                }
-                let inp = MpcInput {
-                    estimate: st.estimate,
-                    path: &core.path().msg,
-                    map: &st.map,
-                    tracks: &st.tracks,
-                    tick: f.tick,
-                    time_s: f.header.sim_time_ns as f64 * 1e-9,
-                };
-                shadow.step(&inp, &mut sout);
-                assert!(
-                    same_output(m, &sout),
-                    "{name} tick {}: the shadow MPC differs from the controller's",
-                    f.tick
-                );
-                if m.solves > 0 {
-                    let qp = shadow.qp();
-                    if solved.is_multiple_of(STRIDE) {
-                        if let Some(p) = prev.take() {
-                            out_qps.push(Recorded {
-                                scenario: name,
-                                tick: f.tick,
-                                prev: p,
-                                qp: compact(qp),
-                            });
-                        }
-                    }
-                    solved += 1;
-                    // Only the QP before a kept one is needed.
-                    prev = solved.is_multiple_of(STRIDE).then(|| compact(qp));
-                } else {
-                    prev = None;
-                }
-            }
-            None => {
-                engaged = false;
-                prev = None;
+    while let Some(t) = replay.next_tick() {
+        let Some(m) = t.core else {
+            prev = None;
+            continue;
+        };
+        assert!(
+            same_output(m, t.shadow),
+            "{name} tick {}: the shadow MPC differs from the controller's",
+            t.tick
+        );
+        if m.solves == 0 {
+            prev = None;
+            continue;
+        }
+        let qp = t.shadow_mpc.qp();
+        if solved.is_multiple_of(STRIDE) {
+            if let Some(p) = prev.take() {
+                out_qps.push(Recorded {
+                    scenario: name,
+                    tick: t.tick,
+                    prev: p,
+                    qp: compact(qp),
+                });
             }
         }
-        if out.state.supervisor.active != SupervisorReason::None {
-            // The core tells its MPC the command that went out (`ControllerCore::supervise`).
-            shadow.command_applied(&out.actuation);
-        }
-        while next < rec.answers.len() && rec.answers[next].0 == f.tick {
-            core.on_path(&rec.answers[next].1);
-            next += 1;
-        }
+        solved += 1;
+        // Only the QP before a kept one is needed.
+        prev = solved.is_multiple_of(STRIDE).then(|| compact(qp));
     }
     solved
 }

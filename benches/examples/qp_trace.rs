@@ -25,10 +25,10 @@
 //! same minutes.
 #[path = "../benches/common/mod.rs"]
 mod common;
+#[path = "../benches/common/shadow.rs"]
+mod shadow;
 use controller::mpc::qp::{ActiveSetSolver, QpStatus, MAX_CANDIDATES};
-use controller::mpc::{LowLevelMpc, MpcInput, MpcOutput};
-use controller::tick::{ControllerCore, TickOutput};
-use ipc_types::{Actuation, SupervisorReason};
+use shadow::ShadowReplay;
 use std::time::Instant;
 
 fn main() {
@@ -42,56 +42,20 @@ fn main() {
     let hot_tick = args.next().map(|s| s.parse::<u64>().expect("a tick"));
 
     let rec = common::record(&name, None);
-    let mut core = ControllerCore::new(&rec.loaded, true).expect("controller");
-    let mut shadow = LowLevelMpc::new(&rec.loaded.params).expect("mpc");
-    shadow.set_qp_candidates(candidates);
+    let mut replay = ShadowReplay::new(&rec);
+    replay.shadow.set_qp_candidates(candidates);
     // (ticks with a solve, ticks whose final QP was not optimal, most steps in one tick, ticks
     // over 100 steps) of the shadow
     let (mut solved, mut not_optimal, mut most, mut over) = (0u32, 0u32, 0u32, 0u32);
-    let mut out: Box<TickOutput> = Box::default();
-    let mut sout: Box<MpcOutput> = Box::default();
-    let mut engaged = false;
-    let mut next = 0;
     let mut chain: Option<ActiveSetSolver> = None;
     // (best ns, tick, steps, row evaluations) of the chain's solves
     let mut times = Vec::new();
     let (mut evals, mut max_dx, mut max_dobj) = (0u64, 0.0f64, 0.0f64);
-    for f in &rec.frames {
-        core.step(f, &mut out);
-        while next < rec.answers.len() && rec.answers[next].0 == f.tick {
-            core.on_path(&rec.answers[next].1);
-            next += 1;
-        }
-        if core.mpc_output().is_none() {
-            engaged = false;
+    while let Some(t) = replay.next_tick() {
+        if t.core.is_none() || t.shadow.solves == 0 {
             continue;
         }
-        let st = &out.state;
-        if !engaged {
-            // The core's take-over seed (`ControllerCore::follow`).
-            let seed = Actuation {
-                vref_mps: st.estimate.pose.speed,
-                curvature_demand_1pm: st.estimate.curvature,
-                ..Default::default()
-            };
-            shadow.set_last_command(&seed, 0.0, 0.0);
-            engaged = true;
-        }
-        let inp = MpcInput {
-            estimate: st.estimate,
-            path: &core.path().msg,
-            map: &st.map,
-            tracks: &st.tracks,
-            tick: f.tick,
-            time_s: f.header.sim_time_ns as f64 * 1e-9,
-        };
-        shadow.step(&inp, &mut sout);
-        if out.state.supervisor.active != SupervisorReason::None {
-            shadow.command_applied(&out.actuation);
-        }
-        if sout.solves == 0 {
-            continue;
-        }
+        let (sout, shadow, tick) = (t.shadow, t.shadow_mpc, t.tick);
         solved += 1;
         not_optimal += u32::from(sout.qp_status != QpStatus::Optimal);
         most = most.max(sout.iterations);
@@ -106,7 +70,7 @@ fn main() {
                 "tick {} ({} solves this tick, {} steps): n {} m {} | final solve: hint {} scan {} \
                  drop {}, {} scans, {} row evaluations | cold: {} steps, {} scans, {} row \
                  evaluations, {} active",
-                f.tick,
+                tick,
                 sout.solves,
                 sout.iterations,
                 qp.n,
@@ -127,7 +91,7 @@ fn main() {
             s.candidates = candidates;
             s
         });
-        if hot_tick == Some(f.tick) {
+        if hot_tick == Some(tick) {
             let t = Instant::now();
             for _ in 0..20_000 {
                 let mut c = ch.clone();
@@ -135,7 +99,7 @@ fn main() {
             }
             println!(
                 "tick {}: 20 000 solves, {:.1} µs each",
-                f.tick,
+                tick,
                 t.elapsed().as_secs_f64() / 20_000.0 * 1e6
             );
         }
@@ -148,7 +112,7 @@ fn main() {
         }
         let r = ch.solve(qp, 10_000, true);
         let st = ch.stats();
-        times.push((best, f.tick, r.iterations, st.row_evals));
+        times.push((best, tick, r.iterations, st.row_evals));
         evals += st.row_evals as u64;
         let dx = ch.solution()[..qp.n]
             .iter()

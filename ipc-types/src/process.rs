@@ -99,37 +99,59 @@ pub fn setup_realtime(priority: u32, lock_memory: bool, cpu: i32) -> RealtimeRep
     rep
 }
 
-/// Takes CPU `cpu` out of this process's affinity mask (inherited by the processes it starts
-/// afterwards), so that a controller pinned there has it to itself. Returns the CPUs left, or
-/// why the mask was not changed (`cpu` is the only CPU allowed, or not permitted).
-pub fn keep_off_cpu(cpu: usize) -> Result<Vec<usize>, String> {
-    // SAFETY: cpu_set_t is plain data; the CPU_* macros stay inside it.
+/// The calling thread's CPU affinity mask.
+fn affinity_mask() -> Result<libc::cpu_set_t, String> {
+    // SAFETY: cpu_set_t is plain data, sized for the call.
     unsafe {
-        let size = core::mem::size_of::<libc::cpu_set_t>();
         let mut set: libc::cpu_set_t = core::mem::zeroed();
-        if libc::sched_getaffinity(0, size, &mut set) != 0 {
+        if libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
             return Err(format!(
                 "sched_getaffinity: {}",
                 std::io::Error::last_os_error()
             ));
         }
-        let max = 8 * size;
-        if cpu >= max || !libc::CPU_ISSET(cpu, &set) {
-            return Err(format!("CPU {cpu} is not in this process's affinity mask"));
-        }
-        libc::CPU_CLR(cpu, &mut set);
-        let left: Vec<usize> = (0..max).filter(|&c| libc::CPU_ISSET(c, &set)).collect();
-        if left.is_empty() {
-            return Err(format!("CPU {cpu} is the only CPU this process may use"));
-        }
-        if libc::sched_setaffinity(0, size, &set) != 0 {
-            return Err(format!(
-                "sched_setaffinity: {}",
-                std::io::Error::last_os_error()
-            ));
-        }
-        Ok(left)
+        Ok(set)
     }
+}
+
+/// Sets the calling thread's CPU affinity mask.
+fn set_affinity_mask(set: &libc::cpu_set_t) -> Result<(), String> {
+    // SAFETY: a valid cpu_set_t, sized for the call.
+    if unsafe { libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), set) } != 0 {
+        return Err(format!(
+            "sched_setaffinity: {}",
+            std::io::Error::last_os_error()
+        ));
+    }
+    Ok(())
+}
+
+/// The CPUs in `set`.
+fn cpus_of(set: &libc::cpu_set_t) -> Vec<usize> {
+    let max = 8 * core::mem::size_of::<libc::cpu_set_t>();
+    // SAFETY: CPU_ISSET reads inside the set for c < its size in bits.
+    (0..max)
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, set) })
+        .collect()
+}
+
+/// Takes CPU `cpu` out of the calling thread's affinity mask, so that a controller pinned there
+/// has it to itself. Threads and processes started afterwards inherit the mask: called before
+/// any other thread starts, it is the whole process's. Returns the CPUs left, or why the mask
+/// was not changed (`cpu` not in it, the only CPU in it, or not permitted).
+pub fn keep_off_cpu(cpu: usize) -> Result<Vec<usize>, String> {
+    let mut set = affinity_mask()?;
+    if !cpus_of(&set).contains(&cpu) {
+        return Err(format!("CPU {cpu} is not in this process's affinity mask"));
+    }
+    // SAFETY: cpu is below the set's size in bits (it was found in it).
+    unsafe { libc::CPU_CLR(cpu, &mut set) };
+    let left = cpus_of(&set);
+    if left.is_empty() {
+        return Err(format!("CPU {cpu} is the only CPU this process may use"));
+    }
+    set_affinity_mask(&set)?;
+    Ok(left)
 }
 
 /// Lowers this process's scheduling priority (the planner runs below the controller).
@@ -193,27 +215,16 @@ mod tests {
     use super::*;
 
     fn affinity() -> Vec<usize> {
-        // SAFETY: cpu_set_t is plain data.
-        unsafe {
-            let mut set: libc::cpu_set_t = core::mem::zeroed();
-            let size = core::mem::size_of::<libc::cpu_set_t>();
-            assert_eq!(libc::sched_getaffinity(0, size, &mut set), 0);
-            (0..8 * size)
-                .filter(|&c| libc::CPU_ISSET(c, &set))
-                .collect()
-        }
+        cpus_of(&affinity_mask().expect("sched_getaffinity"))
     }
 
     fn set_affinity(cpus: &[usize]) {
-        // SAFETY: as above.
-        unsafe {
-            let mut set: libc::cpu_set_t = core::mem::zeroed();
-            for &c in cpus {
-                libc::CPU_SET(c, &mut set);
-            }
-            let size = core::mem::size_of::<libc::cpu_set_t>();
-            assert_eq!(libc::sched_setaffinity(0, size, &set), 0);
+        // SAFETY: cpu_set_t is plain data; the CPUs come from the mask.
+        let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+        for &c in cpus {
+            unsafe { libc::CPU_SET(c, &mut set) };
         }
+        set_affinity_mask(&set).expect("sched_setaffinity");
     }
 
     #[test]

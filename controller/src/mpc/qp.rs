@@ -540,27 +540,7 @@ impl ActiveSetSolver {
                     let si = self.eval_row(qp, i, travel);
                     let scale = 1.0 + qp.b[i].abs();
                     if si < -self.feas_tol * scale {
-                        let scaled = si / scale;
-                        // Keep the kc + 1 most violated, most violated first (on a tie the
-                        // earlier row).
-                        let mut p = self.n_cand;
-                        if p < kc + 1 || scaled < self.cand_v[p - 1] {
-                            if p == kc + 1 {
-                                p -= 1;
-                                self.cand_out = self.cand_out.min(self.cand_v[p]);
-                            } else {
-                                self.n_cand += 1;
-                            }
-                            while p > 0 && scaled < self.cand_v[p - 1] {
-                                self.cand[p] = self.cand[p - 1];
-                                self.cand_v[p] = self.cand_v[p - 1];
-                                p -= 1;
-                            }
-                            self.cand[p] = i;
-                            self.cand_v[p] = scaled;
-                        } else {
-                            self.cand_out = self.cand_out.min(scaled);
-                        }
+                        self.offer_candidate(i, si / scale, kc + 1);
                     }
                 }
                 if self.n_cand > 0 {
@@ -687,6 +667,31 @@ impl ActiveSetSolver {
         }
         self.polish(qp, travel);
         self.finish(qp, QpStatus::Optimal, iterations)
+    }
+
+    /// Offers violated row `i` (scaled slack `scaled`) to the candidate list of a full scan,
+    /// which keeps the `cap` most violated, most violated first (on a tie the earlier row);
+    /// the most violated row left out goes to `cand_out`.
+    #[inline]
+    fn offer_candidate(&mut self, i: usize, scaled: f64, cap: usize) {
+        let mut p = self.n_cand;
+        if p == cap && !(scaled < self.cand_v[p - 1]) {
+            self.cand_out = self.cand_out.min(scaled);
+            return;
+        }
+        if p == cap {
+            p -= 1;
+            self.cand_out = self.cand_out.min(self.cand_v[p]);
+        } else {
+            self.n_cand += 1;
+        }
+        while p > 0 && scaled < self.cand_v[p - 1] {
+            self.cand[p] = self.cand[p - 1];
+            self.cand_v[p] = self.cand_v[p - 1];
+            p -= 1;
+        }
+        self.cand[p] = i;
+        self.cand_v[p] = scaled;
     }
 
     /// Evaluates the slack `bᵢ − aᵢ·x` of row `i` at path length `travel` (and its norm at the
