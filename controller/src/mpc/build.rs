@@ -8,13 +8,15 @@
 
 use super::model::{iu, ix, State, NX};
 use super::obstacles::{self, static_hyperplane, tangent_plane, without_push_along, yield_plane};
-use super::{row_key, LowLevelMpc, Method, RowKind, MAX_QP_STATIC, MAX_SLACKS, STANDING_SPEED_MPS};
+use super::{
+    row_key, LowLevelMpc, Method, RowKind, LANES, MAX_QP_STATIC, MAX_SLACKS, STANDING_SPEED_MPS,
+};
 
 /// The weights of the objective that loosen (`avoid_*`) while the plan avoids an obstacle.
 #[derive(Clone, Copy)]
-struct TrackingWeights {
-    lateral: f64,
-    heading: f64,
+pub(super) struct TrackingWeights {
+    pub(super) lateral: f64,
+    pub(super) heading: f64,
     curvature: f64,
     dcurvature: f64,
 }
@@ -52,11 +54,11 @@ impl LowLevelMpc {
     /// by row over the columns in use) instead of the dense `A_k G_k + B_k E_k` (27 non-zeros
     /// of `A_k` per column); `E_k` puts the inputs on the columns of step k's block. The
     /// columns of the slacks and of the blocks after step k's stay zero.
-    fn build_dynamics(&mut self, x0: &State) {
+    pub(super) fn build_dynamics(&mut self, x0: &State) {
         let n = self.n;
         let ns = self.ns();
         let nz = ns + 3 * self.nb;
-        let cn = self.qp.cap_n();
+        let cn = self.qp.n;
         for i in 0..NX {
             self.gmat[i * cn..i * cn + nz].fill(0.0);
         }
@@ -86,7 +88,7 @@ impl LowLevelMpc {
 
     /// The weights of the objective (4.3.4): looser while a moving obstacle is in the QP or the
     /// reference itself passes close to a static one.
-    fn tracking_weights(&self) -> TrackingWeights {
+    pub(super) fn tracking_weights(&self) -> TrackingWeights {
         let avoiding = !self.moving_sel.is_empty() || self.reference_near_static();
         if avoiding {
             TrackingWeights {
@@ -109,15 +111,22 @@ impl LowLevelMpc {
     /// the reference, heavier at the last step.
     ///
     /// Each term adds `2w qqᵀ` (upper triangle) and `2w e₀ q` with `q` the term's row of the
-    /// condensed prediction. The four rank-one updates of a step go through `H` in one pass,
-    /// each element receiving them in the order lateral, longitudinal, heading, speed (the
-    /// order of four separate passes, so the sums are bit-identical); heading and speed read
-    /// their rows of `G` directly. A term that is off (weight ≤ 0) multiplies a zero row.
-    fn build_tracking_cost(&mut self, w: &TrackingWeights) {
+    /// condensed prediction. First the four rows of every step go into `qterms` (zero outside
+    /// the columns in use, so that the sums below can run over whole lanes); then each element
+    /// of `H`'s upper triangle is summed over the steps in a register, eight columns and up to
+    /// eight rows at a time, receiving each step's four terms in the order lateral,
+    /// longitudinal, heading, speed, the steps in order: the same operations in the same order
+    /// as adding each step's rank-four update to `H` in memory (what this did before), so the
+    /// sums are bit-identical, without loading and storing `H` once per step. A term that is
+    /// off (weight ≤ 0) multiplies a zero row; a step adds `+0` to the columns it does not
+    /// reach, which leaves a sum's bits as they are (a sum that started at `+0` is never `-0`).
+    pub(super) fn build_tracking_cost(&mut self, w: &TrackingWeights) {
         let n = self.n;
         let ns = self.ns();
         let nz = ns + 3 * self.nb;
-        let cn = self.qp.cap_n();
+        let nu = nz - ns;
+        let cn = self.qp.n;
+        let qs = self.qstride;
         let (w_lat, w_psi) = (w.lateral, w.heading);
         for k in 1..=n {
             let wf = if k == n { self.p.terminal_factor } else { 1.0 };
@@ -137,64 +146,140 @@ impl LowLevelMpc {
             ];
             let mut wt = [0.0f64; 4];
             let mut e0 = [0.0f64; 4];
-            let mut on = [false; 4];
             for (t, (a, target, w)) in terms.iter().enumerate() {
                 let w = w * wf;
+                let row = &mut self.qterms[(4 * k + t) * qs..(4 * k + t + 1) * qs];
+                row.fill(0.0);
                 if w <= 0.0 {
                     continue;
                 }
-                on[t] = true;
                 wt[t] = w;
                 e0[t] = a[0] * self.cvec[k][ix::X]
                     + a[1] * self.cvec[k][ix::Y]
                     + a[2] * self.cvec[k][ix::V]
                     + a[3] * self.cvec[k][ix::PSI]
                     - target;
-            }
-            // The lateral and longitudinal rows: Σ coef · G_k[state].
-            for (t, buf) in [(0, &mut self.qlat), (1, &mut self.qlon)] {
-                buf[ns..hi].fill(0.0);
-                if on[t] {
-                    let a = terms[t].0;
-                    let coefs = [(ix::X, a[0]), (ix::Y, a[1])];
-                    add_state_rows(&mut buf[ns..hi], &self.gmat, k, cn, &coefs, ns);
+                let dst = &mut row[..hi - ns];
+                match t {
+                    // The lateral and longitudinal rows: Σ coef · G_k[state].
+                    0 | 1 => {
+                        let coefs = [(ix::X, a[0]), (ix::Y, a[1])];
+                        add_state_rows(dst, &self.gmat, k, cn, &coefs, ns);
+                    }
+                    _ => {
+                        let st = if t == 2 { ix::PSI } else { ix::V };
+                        let off = (k * NX + st) * cn;
+                        dst.copy_from_slice(&self.gmat[off + ns..off + hi]);
+                    }
                 }
             }
-            let row_of = |st: usize| (k * NX + st) * cn;
-            let qa = &self.qlat[..hi];
-            let qb = &self.qlon[..hi];
-            let qc = if on[2] {
-                &self.gmat[row_of(ix::PSI)..row_of(ix::PSI) + hi]
-            } else {
-                &self.qzero[..hi]
-            };
-            let qd = if on[3] {
-                &self.gmat[row_of(ix::V)..row_of(ix::V) + hi]
-            } else {
-                &self.qzero[..hi]
-            };
-            for i in ns..hi {
-                // Without a branch per term: a zero q gives a zero w2 and a zero product, and
-                // adding a zero leaves the bits of a sum that started at +0 as they are (the
-                // branch that skipped those terms added nothing either).
-                let q = [qa[i], qb[i], qc[i], qd[i]];
-                let w2: [f64; 4] = core::array::from_fn(|t| 2.0 * wt[t] * q[t]);
-                self.qp.g[i] =
-                    self.qp.g[i] + w2[0] * e0[0] + w2[1] * e0[1] + w2[2] * e0[2] + w2[3] * e0[3];
-                // Zipped slices of one length: no bounds checks, so the loop vectorises; each
-                // element still adds the four terms in the order lateral … speed.
-                let row = &mut self.qp.h[i * cn + i..i * cn + hi];
-                let (qa, qb, qc, qd) = (&qa[i..hi], &qb[i..hi], &qc[i..hi], &qd[i..hi]);
-                let terms = qa.iter().zip(qb).zip(qc).zip(qd);
-                for (hj, (((a, b), c), d)) in row.iter_mut().zip(terms) {
-                    *hj = *hj + w2[0] * a + w2[1] * b + w2[2] * c + w2[3] * d;
+            self.track_w[k] = wt;
+            self.track_e0[k] = e0;
+        }
+        // The first step whose rows reach column c (offset from ns): the steps' reach never
+        // shrinks, and a step that does not reach a column adds +0 to it.
+        let first_step = |c: usize| -> usize {
+            let b = c / 3;
+            1 + self.block_start[b]
+        };
+        // H's upper triangle, LANES columns by LANES rows: a block of LANES × LANES sums held in
+        // registers over the steps. A block's rows past the last one in use are summed too
+        // (their `qterms` entries exist, padded) and not stored.
+        for c0 in (0..nu).step_by(LANES) {
+            let k0 = first_step(c0);
+            let rows_end = (c0 + LANES).min(nu);
+            // The gradient of these columns: g[i] += Σ_t 2 w_t q_t[i] e₀_t, step by step, the
+            // columns side by side (one column's sum alone waits on each addition).
+            let mut gacc = [0.0f64; LANES];
+            for (l, v) in gacc.iter_mut().enumerate() {
+                if c0 + l < nu {
+                    *v = self.qp.g[ns + c0 + l];
+                }
+            }
+            for k in k0..=n {
+                let (wt, e0) = (self.track_w[k], self.track_e0[k]);
+                let base = 4 * k * qs + c0;
+                for (l, v) in gacc.iter_mut().enumerate() {
+                    let q: [f64; 4] = core::array::from_fn(|t| self.qterms[base + t * qs + l]);
+                    let w2: [f64; 4] = core::array::from_fn(|t| 2.0 * wt[t] * q[t]);
+                    *v = *v + w2[0] * e0[0] + w2[1] * e0[1] + w2[2] * e0[2] + w2[3] * e0[3];
+                }
+            }
+            for (l, v) in gacc.iter().enumerate() {
+                if c0 + l < nu {
+                    self.qp.g[ns + c0 + l] = *v;
+                }
+            }
+            for r0 in (0..rows_end).step_by(LANES) {
+                let load = |ri: usize| -> [f64; LANES] {
+                    let mut a = [0.0f64; LANES];
+                    if r0 + ri < rows_end {
+                        let hrow = (ns + r0 + ri) * nz + ns;
+                        for (l, v) in a.iter_mut().enumerate() {
+                            if c0 + l < nu {
+                                *v = self.qp.h[hrow + c0 + l];
+                            }
+                        }
+                    }
+                    a
+                };
+                // Eight named sums (constant indices only), so that they stay in registers and
+                // vectorise along the columns.
+                let (mut a0, mut a1, mut a2, mut a3) = (load(0), load(1), load(2), load(3));
+                let (mut a4, mut a5, mut a6, mut a7) = (load(4), load(5), load(6), load(7));
+                for k in k0..=n {
+                    let wt = self.track_w[k];
+                    let wt2 = [2.0 * wt[0], 2.0 * wt[1], 2.0 * wt[2], 2.0 * wt[3]];
+                    let base = 4 * k * qs;
+                    let rows: [&[f64; LANES]; 4] = core::array::from_fn(|t| {
+                        let o = base + t * qs;
+                        (&self.qterms[o + c0..o + c0 + LANES])
+                            .try_into()
+                            .expect("qterms rows are padded to whole lanes")
+                    });
+                    let own: [&[f64; LANES]; 4] = core::array::from_fn(|t| {
+                        let o = base + t * qs;
+                        (&self.qterms[o + r0..o + r0 + LANES])
+                            .try_into()
+                            .expect("qterms rows are padded to whole lanes")
+                    });
+                    // 2 w_t q_t[i], as `2.0 * w * q` evaluates.
+                    let w2 = |ri: usize| -> [f64; 4] {
+                        [
+                            wt2[0] * own[0][ri],
+                            wt2[1] * own[1][ri],
+                            wt2[2] * own[2][ri],
+                            wt2[3] * own[3][ri],
+                        ]
+                    };
+                    tracking_lanes(&mut a0, &w2(0), &rows);
+                    tracking_lanes(&mut a1, &w2(1), &rows);
+                    tracking_lanes(&mut a2, &w2(2), &rows);
+                    tracking_lanes(&mut a3, &w2(3), &rows);
+                    tracking_lanes(&mut a4, &w2(4), &rows);
+                    tracking_lanes(&mut a5, &w2(5), &rows);
+                    tracking_lanes(&mut a6, &w2(6), &rows);
+                    tracking_lanes(&mut a7, &w2(7), &rows);
+                }
+                for (ri, a) in [a0, a1, a2, a3, a4, a5, a6, a7].iter().enumerate() {
+                    let r = r0 + ri;
+                    if r >= rows_end {
+                        break;
+                    }
+                    let hrow = (ns + r) * nz + ns;
+                    for (l, v) in a.iter().enumerate() {
+                        let c = c0 + l;
+                        if c >= r && c < nu {
+                            self.qp.h[hrow + c] = *v;
+                        }
+                    }
                 }
             }
         }
         // Mirror the upper triangle of the tracking part.
         for i in ns..nz {
             for j in ns..i {
-                self.qp.h[i * cn + j] = self.qp.h[j * cn + i];
+                self.qp.h[i * nz + j] = self.qp.h[j * nz + i];
             }
         }
     }
@@ -507,7 +592,7 @@ impl LowLevelMpc {
             self.row_overflow += 2;
             return;
         };
-        let cn = self.qp.cap_n();
+        let cn = self.qp.n;
         let row = self.qp.row_mut(r);
         add_state_rows(&mut row[ns..hi], &self.gmat, k, cn, states, ns);
         for &(c, v) in inputs {
@@ -613,7 +698,7 @@ impl LowLevelMpc {
             self.row_overflow += 1;
             return;
         };
-        let cn = self.qp.cap_n();
+        let cn = self.qp.n;
         let row = self.qp.row_mut(r);
         let states = [(ix::X, nx), (ix::Y, ny), (ix::PSI, kap)];
         add_state_rows(&mut row[ns..hi], &self.gmat, k, cn, &states, ns);
@@ -628,6 +713,15 @@ impl LowLevelMpc {
             MAX_QP_STATIC + slack - 1 - n_qp_static
         };
         self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
+    }
+}
+
+/// One row of a block of the tracking Hessian: `a[l] += Σ_t w2[t] q_t[l]`, the four terms in
+/// order (see `build_tracking_cost`).
+#[inline(always)]
+fn tracking_lanes(a: &mut [f64; LANES], w2: &[f64; 4], q: &[&[f64; LANES]; 4]) {
+    for l in 0..LANES {
+        a[l] = a[l] + w2[0] * q[0][l] + w2[1] * q[1][l] + w2[2] * q[2][l] + w2[3] * q[3][l];
     }
 }
 

@@ -124,6 +124,9 @@ pub const MAX_QP_MOVING: usize = 4;
 pub const MAX_SLACKS: usize = 1 + MAX_QP_STATIC + MAX_QP_MOVING;
 /// Largest number of footprint circles.
 pub const MAX_CIRCLES: usize = 4;
+/// Columns summed side by side in the tracking Hessian (`build_tracking_cost`): one AVX-512
+/// register, two AVX2 ones.
+pub(crate) const LANES: usize = 8;
 /// Soft state-limit rows per step (speed ×2, powertrain ×2, steering rate ×2, lateral
 /// acceleration ×2).
 pub const STATE_ROWS_PER_STEP: usize = 8;
@@ -354,10 +357,14 @@ pub struct LowLevelMpc {
     ubar: Vec<Input>,
     gmat: Vec<f64>,
     cvec: Vec<State>,
-    /// The lateral and longitudinal tracking rows of one step, and a zero row (a term off).
-    qlat: Vec<f64>,
-    qlon: Vec<f64>,
-    qzero: Vec<f64>,
+    /// The four tracking rows of every step (lateral, longitudinal, heading, speed; row
+    /// `4k + t`, the input columns only, stride [`Self::qstride`], zero past the step's reach).
+    qterms: Vec<f64>,
+    /// Row stride of `qterms`: the input columns rounded up to whole [`LANES`].
+    qstride: usize,
+    /// The tracking weights and offsets `e₀` of every step's four terms.
+    track_w: Vec<[f64; 4]>,
+    track_e0: Vec<[f64; 4]>,
     sol: Vec<f64>,
     refs: Vec<RefPoint>,
     prev_u: Vec<Input>,
@@ -500,6 +507,7 @@ impl LowLevelMpc {
         let circle_r = (0.5 * seg).hypot(fp.half_width_m);
 
         let cap_n = MAX_SLACKS + 3 * nb;
+        let qstride = (3 * nb).div_ceil(LANES) * LANES;
         let cap_m =
             13 * nb + MAX_SLACKS + n * (STATE_ROWS_PER_STEP + MAX_QP_STATIC + MAX_QP_MOVING);
         let model = TruckModel::new(v);
@@ -528,9 +536,10 @@ impl LowLevelMpc {
             ubar: vec![Input::zeros(); n],
             gmat: vec![0.0; (n + 1) * NX * cap_n],
             cvec: vec![State::zeros(); n + 1],
-            qlat: vec![0.0; cap_n],
-            qlon: vec![0.0; cap_n],
-            qzero: vec![0.0; cap_n],
+            qterms: vec![0.0; (n + 1) * 4 * qstride],
+            qstride,
+            track_w: vec![[0.0; 4]; n + 1],
+            track_e0: vec![[0.0; 4]; n + 1],
             sol: vec![0.0; cap_n],
             refs: vec![RefPoint::default(); n + 1],
             prev_u: vec![Input::zeros(); n],
@@ -869,7 +878,7 @@ impl LowLevelMpc {
     }
 
     fn fill_prediction(&self, out: &mut MpcOutput) {
-        let cn = self.qp.cap_n();
+        let cn = self.qp.n;
         let ns = self.ns();
         for k in 0..=self.n {
             let mut x = self.cvec[k];

@@ -69,11 +69,13 @@ pub struct DenseQp {
     pub n: usize,
     /// Constraint rows in use.
     pub m: usize,
-    /// Hessian, row `i` at `h[i * cap_n ..]` (full symmetric storage).
+    /// Hessian, row `i` at `h[i * n ..]` (full symmetric storage; the stride is the problem's
+    /// own width, not the capacity, so a problem occupies a compact block whatever the
+    /// capacity: fewer cache lines per row and per matrix).
     pub h: Vec<f64>,
     /// Linear term.
     pub g: Vec<f64>,
-    /// Constraint rows, row `i` at `a[i * cap_n ..]`.
+    /// Constraint rows, row `i` at `a[i * n ..]`.
     pub a: Vec<f64>,
     /// Right-hand sides.
     pub b: Vec<f64>,
@@ -108,7 +110,7 @@ impl DenseQp {
         }
     }
 
-    /// Variable capacity (row stride of `h` and `a`).
+    /// Variable capacity (`h` and `a` have room for rows of this width; their stride is `n`).
     pub fn cap_n(&self) -> usize {
         self.cap_n
     }
@@ -126,9 +128,7 @@ impl DenseQp {
         }
         self.n = n;
         self.m = 0;
-        for i in 0..n {
-            self.h[i * self.cap_n..i * self.cap_n + n].fill(0.0);
-        }
+        self.h[..n * n].fill(0.0);
         self.g[..n].fill(0.0);
         true
     }
@@ -136,13 +136,13 @@ impl DenseQp {
     /// `H[i][j]`.
     #[inline]
     pub fn h_at(&self, i: usize, j: usize) -> f64 {
-        self.h[i * self.cap_n + j]
+        self.h[i * self.n + j]
     }
 
     /// Adds `v` to `H[i][j]` (caller keeps symmetry).
     #[inline]
     pub fn h_add(&mut self, i: usize, j: usize, v: f64) {
-        self.h[i * self.cap_n + j] += v;
+        self.h[i * self.n + j] += v;
     }
 
     /// Opens a new zero row covering columns `[lo, hi)`; returns its index, or `None` when the
@@ -153,7 +153,7 @@ impl DenseQp {
         }
         let i = self.m;
         self.m += 1;
-        self.a[i * self.cap_n..i * self.cap_n + self.n].fill(0.0);
+        self.a[i * self.n..(i + 1) * self.n].fill(0.0);
         self.lo[i] = lo;
         self.hi[i] = hi;
         self.b[i] = b;
@@ -177,24 +177,21 @@ impl DenseQp {
     /// Row `i` of `A` (full width `n`).
     #[inline]
     pub fn row(&self, i: usize) -> &[f64] {
-        &self.a[i * self.cap_n..i * self.cap_n + self.n]
+        &self.a[i * self.n..(i + 1) * self.n]
     }
 
     /// Mutable row `i` of `A`; entries outside `[lo, hi)` must stay zero.
     #[inline]
     pub fn row_mut(&mut self, i: usize) -> &mut [f64] {
         let n = self.n;
-        &mut self.a[i * self.cap_n..i * self.cap_n + n]
+        &mut self.a[i * n..(i + 1) * n]
     }
 
     /// `aᵢ · z` over the row's span.
     #[inline]
     pub fn row_dot(&self, i: usize, z: &[f64]) -> f64 {
         let (lo, hi) = (self.lo[i], self.hi[i]);
-        dot(
-            &self.a[i * self.cap_n + lo..i * self.cap_n + hi],
-            &z[lo..hi],
-        )
+        dot(&self.a[i * self.n + lo..i * self.n + hi], &z[lo..hi])
     }
 
     /// `½ zᵀ H z + gᵀ z`.
@@ -202,7 +199,7 @@ impl DenseQp {
         let n = self.n;
         let mut f = 0.0;
         for i in 0..n {
-            let hz = dot(&self.h[i * self.cap_n..i * self.cap_n + n], &z[..n]);
+            let hz = dot(&self.h[i * n..(i + 1) * n], &z[..n]);
             f += z[i] * (0.5 * hz + self.g[i]);
         }
         f
@@ -236,10 +233,10 @@ pub struct QpResult {
 pub struct ActiveSetSolver {
     cap_n: usize,
     cap_m: usize,
-    /// `Jᵀ` with `J = L⁻ᵀ` then rotated; `n × n`, stride `cap_n`. Stored transposed so that
+    /// `Jᵀ` with `J = L⁻ᵀ` then rotated; `n × n`, stride `n` (the problem's width). Stored transposed so that
     /// the columns of `J` the Givens rotations and `Jᵀn⁺` work on are contiguous rows.
     jt: Vec<f64>,
-    /// Upper-triangular `R`, stride `cap_n`.
+    /// Upper-triangular `R`, stride `n`.
     r: Vec<f64>,
     /// Cholesky factor work space.
     l: Vec<f64>,
@@ -392,14 +389,14 @@ impl ActiveSetSolver {
     pub fn solve(&mut self, qp: &DenseQp, max_iterations: u32, warm: bool) -> QpResult {
         let n = qp.n;
         let m = qp.m;
-        let cn = self.cap_n;
+        let cn = n;
         let fail = |status| QpResult {
             status,
             iterations: 0,
             objective: f64::NAN,
             active: 0,
         };
-        if n > self.cap_n || m > self.cap_m || qp.cap_n() != self.cap_n {
+        if n > self.cap_n || m > self.cap_m {
             return fail(QpStatus::NonFinite);
         }
         if !warm {
@@ -700,7 +697,7 @@ impl ActiveSetSolver {
     fn eval_row(&mut self, qp: &DenseQp, i: usize, travel: f64) -> f64 {
         self.stats.row_evals += 1;
         let (lo, hi) = (qp.lo[i], qp.hi[i]);
-        let r = &qp.a[i * self.cap_n + lo..i * self.cap_n + hi];
+        let r = &qp.a[i * qp.n + lo..i * qp.n + hi];
         let x = &self.x[lo..hi];
         let ax = if self.s[i] == f64::NEG_INFINITY {
             let (ax, nn) = dot_and_norm2(r, x);
@@ -728,7 +725,7 @@ impl ActiveSetSolver {
     fn polish(&mut self, qp: &DenseQp, travel: f64) {
         let n = qp.n;
         let q = self.q;
-        let cn = self.cap_n;
+        let cn = n;
         // w = R⁻ᵀ b'_A (forward substitution), b' = -b for the rows n = -a.
         for i in 0..q {
             let mut s = -qp.b[self.active[i]];
@@ -799,7 +796,7 @@ impl ActiveSetSolver {
     /// Adds the constraint whose `d = Jᵀn⁺` is in `self.d` at position `q`: rotates `d[q+1..]`
     /// into `d[q]` (updating `J`) and appends `d[..=q]` as the new column of `R`.
     fn add_constraint(&mut self, n: usize) -> bool {
-        let cn = self.cap_n;
+        let cn = n;
         let q = self.q;
         for jj in (q + 1..n).rev() {
             let mut cc = self.d[jj - 1];
@@ -844,7 +841,7 @@ impl ActiveSetSolver {
 
     /// Removes the active constraint at position `k` (and shifts the candidate at `q` down).
     fn drop_constraint(&mut self, k: usize, n: usize) {
-        let cn = self.cap_n;
+        let cn = n;
         let q = self.q;
         if k >= q {
             return;

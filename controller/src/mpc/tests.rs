@@ -1,5 +1,5 @@
 //! Unit tests of the low-level MPC (module [`super`]): the tick's iteration budget, static
-//! obstacles far from the plan, the steering-rate rows.
+//! obstacles far from the plan, the steering-rate rows, the tracking Hessian summed in blocks.
 
 use super::*;
 use ipc_types::{MapObstacle, MotionModel, PathPoint, Track, MAX_PATH_POINTS};
@@ -191,4 +191,118 @@ fn steering_rate_holds_at_every_step_with_rows_only_at_block_starts() {
         tightest > 0.9,
         "the lane change never came near the limit: {tightest}"
     );
+}
+
+#[test]
+fn tracking_hessian_in_register_blocks_matches_the_per_step_updates_bit_for_bit() {
+    // The tracking cost's H and g summed in blocks over the steps (`build_tracking_cost`)
+    // against the plain form: each step's four rank-one terms added to H and g in memory, the
+    // steps in order. Same operations in the same order per element, so equal to the bit.
+    let mut m = mpc("\"auto\"");
+    let path = lane(2.0);
+    let mut map = MapSnapshot::default();
+    map.obstacles[0] = MapObstacle {
+        x: 30.0,
+        y: 1.0,
+        radius: 1.0,
+        ..Default::default()
+    };
+    map.count = 1;
+    let mut out = MpcOutput::default();
+    for tick in 0..60u64 {
+        let t = tick as f64 * 0.02;
+        let tracks = track(25.0, 8.0 - 2.0 * t, -std::f64::consts::FRAC_PI_2, 2.0);
+        let inp = input(6.0 * t, 0.0, 6.0, &path, &map, &tracks, tick);
+        m.step(&inp, &mut out);
+        if tick % 10 != 9 {
+            continue;
+        }
+        assert!(m.build_only(&inp));
+        let ns = m.ns();
+        let nz = ns + 3 * m.nb;
+        assert!(ns > 1, "tick {tick}: the obstacle has a slack");
+        let x0 = m.cvec[0];
+        let w = m.tracking_weights();
+        m.qp.reset(nz);
+        m.build_dynamics(&x0);
+        m.build_tracking_cost(&w);
+        // The plain form.
+        let mut h = vec![0.0f64; nz * nz];
+        let mut g = vec![0.0f64; nz];
+        for k in 1..=m.n {
+            let wf = if k == m.n { m.p.terminal_factor } else { 1.0 };
+            let r = m.refs[k];
+            let hi = ns + 3 * (m.block_of[k - 1] + 1);
+            let (sr, cr) = m.refs_sc[k];
+            let terms = [
+                ([-sr, cr, 0.0, 0.0], -sr * r.x + cr * r.y, w.lateral),
+                ([cr, sr, 0.0, 0.0], cr * r.x + sr * r.y, m.p.w_longitudinal),
+                ([0.0, 0.0, 0.0, 1.0], r.heading, w.heading),
+                ([0.0, 0.0, 1.0, 0.0], r.speed, m.p.w_speed),
+            ];
+            let mut q = [[0.0f64; 64]; 4];
+            let mut wt = [0.0f64; 4];
+            let mut e0 = [0.0f64; 4];
+            for (t, (a, target, wgt)) in terms.iter().enumerate() {
+                let wgt = wgt * wf;
+                if wgt <= 0.0 {
+                    continue;
+                }
+                wt[t] = wgt;
+                let c = m.cvec[k];
+                e0[t] = a[0] * c[ix::X] + a[1] * c[ix::Y] + a[2] * c[ix::V] + a[3] * c[ix::PSI]
+                    - target;
+                let row = |st: usize, j: usize| m.gmat[(k * NX + st) * nz + j];
+                for j in ns..hi {
+                    q[t][j] = match t {
+                        0 | 1 => {
+                            let mut v = 0.0;
+                            for (st, cf) in [(ix::X, a[0]), (ix::Y, a[1])] {
+                                if cf != 0.0 {
+                                    v += cf * row(st, j);
+                                }
+                            }
+                            v
+                        }
+                        2 => row(ix::PSI, j),
+                        _ => row(ix::V, j),
+                    };
+                }
+            }
+            for i in ns..hi {
+                let w2: [f64; 4] = core::array::from_fn(|t| 2.0 * wt[t] * q[t][i]);
+                g[i] = g[i] + w2[0] * e0[0] + w2[1] * e0[1] + w2[2] * e0[2] + w2[3] * e0[3];
+                for j in i..hi {
+                    h[i * nz + j] = h[i * nz + j]
+                        + w2[0] * q[0][j]
+                        + w2[1] * q[1][j]
+                        + w2[2] * q[2][j]
+                        + w2[3] * q[3][j];
+                }
+            }
+        }
+        for i in ns..nz {
+            for j in ns..i {
+                h[i * nz + j] = h[j * nz + i];
+            }
+        }
+        for i in 0..nz {
+            assert_eq!(
+                m.qp.g[i].to_bits(),
+                g[i].to_bits(),
+                "tick {tick}: g[{i}] {} against {}",
+                m.qp.g[i],
+                g[i]
+            );
+            for j in 0..nz {
+                assert_eq!(
+                    m.qp.h_at(i, j).to_bits(),
+                    h[i * nz + j].to_bits(),
+                    "tick {tick}: H[{i}][{j}] {} against {}",
+                    m.qp.h_at(i, j),
+                    h[i * nz + j]
+                );
+            }
+        }
+    }
 }
