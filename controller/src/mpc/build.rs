@@ -58,23 +58,22 @@ impl LowLevelMpc {
         let n = self.n;
         let ns = self.ns();
         let nz = ns + 3 * self.nb;
-        let cn = self.qp.n;
         for i in 0..NX {
-            self.gmat[i * cn..i * cn + nz].fill(0.0);
+            self.gmat[i * nz..i * nz + nz].fill(0.0);
         }
         self.cvec[0] = *x0;
         for k in 0..n {
             let ef = self.euler[k];
             let base = ns + 3 * self.block_of[k];
             let hi = base + 3;
-            let (cur, next) = self.gmat.split_at_mut((k + 1) * NX * cn);
-            let cur = &cur[k * NX * cn..];
-            let mut it = next.chunks_exact_mut(cn);
+            let (cur, next) = self.gmat.split_at_mut((k + 1) * NX * nz);
+            let cur = &cur[k * NX * nz..];
+            let mut it = next.chunks_exact_mut(nz);
             let mut rows: [&mut [f64]; NX] =
                 core::array::from_fn(|_| it.next().expect("gmat holds N + 1 steps"));
             for (i, row) in rows.iter_mut().enumerate() {
                 row[..ns].fill(0.0);
-                row[ns..hi].copy_from_slice(&cur[i * cn + ns..i * cn + hi]);
+                row[ns..hi].copy_from_slice(&cur[i * nz + ns..i * nz + hi]);
                 row[hi..nz].fill(0.0);
             }
             let mut rows = rows.map(|r| &mut r[ns..hi]);
@@ -125,8 +124,7 @@ impl LowLevelMpc {
         let ns = self.ns();
         let nz = ns + 3 * self.nb;
         let nu = nz - ns;
-        let cn = self.qp.n;
-        let qs = self.qstride;
+        let qs = qterm_stride(self.nb);
         let (w_lat, w_psi) = (w.lateral, w.heading);
         for k in 1..=n {
             let wf = if k == n { self.p.terminal_factor } else { 1.0 };
@@ -164,11 +162,11 @@ impl LowLevelMpc {
                     // The lateral and longitudinal rows: Σ coef · G_k[state].
                     0 | 1 => {
                         let coefs = [(ix::X, a[0]), (ix::Y, a[1])];
-                        add_state_rows(dst, &self.gmat, k, cn, &coefs, ns);
+                        add_state_rows(dst, &self.gmat, k, nz, &coefs, ns);
                     }
                     _ => {
                         let st = if t == 2 { ix::PSI } else { ix::V };
-                        let off = (k * NX + st) * cn;
+                        let off = (k * NX + st) * nz;
                         dst.copy_from_slice(&self.gmat[off + ns..off + hi]);
                     }
                 }
@@ -714,6 +712,12 @@ impl LowLevelMpc {
         };
         self.qp.set_key(r, row_key(RowKind::Obstacle, obstacle, k));
     }
+}
+
+/// Row stride of `LowLevelMpc::qterms` for `nb` input blocks: the input columns rounded up to
+/// whole [`LANES`].
+pub(super) fn qterm_stride(nb: usize) -> usize {
+    (3 * nb).div_ceil(LANES) * LANES
 }
 
 /// One row of a block of the tracking Hessian: `a[l] += Σ_t w2[t] q_t[l]`, the four terms in

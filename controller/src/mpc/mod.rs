@@ -358,10 +358,9 @@ pub struct LowLevelMpc {
     gmat: Vec<f64>,
     cvec: Vec<State>,
     /// The four tracking rows of every step (lateral, longitudinal, heading, speed; row
-    /// `4k + t`, the input columns only, stride [`Self::qstride`], zero past the step's reach).
+    /// `4k + t`, the input columns only, stride `build::qterm_stride`, zero past the step's
+    /// reach).
     qterms: Vec<f64>,
-    /// Row stride of `qterms`: the input columns rounded up to whole [`LANES`].
-    qstride: usize,
     /// The tracking weights and offsets `e₀` of every step's four terms.
     track_w: Vec<[f64; 4]>,
     track_e0: Vec<[f64; 4]>,
@@ -507,7 +506,6 @@ impl LowLevelMpc {
         let circle_r = (0.5 * seg).hypot(fp.half_width_m);
 
         let cap_n = MAX_SLACKS + 3 * nb;
-        let qstride = (3 * nb).div_ceil(LANES) * LANES;
         let cap_m =
             13 * nb + MAX_SLACKS + n * (STATE_ROWS_PER_STEP + MAX_QP_STATIC + MAX_QP_MOVING);
         let model = TruckModel::new(v);
@@ -536,8 +534,7 @@ impl LowLevelMpc {
             ubar: vec![Input::zeros(); n],
             gmat: vec![0.0; (n + 1) * NX * cap_n],
             cvec: vec![State::zeros(); n + 1],
-            qterms: vec![0.0; (n + 1) * 4 * qstride],
-            qstride,
+            qterms: vec![0.0; (n + 1) * 4 * build::qterm_stride(nb)],
             track_w: vec![[0.0; 4]; n + 1],
             track_e0: vec![[0.0; 4]; n + 1],
             sol: vec![0.0; cap_n],

@@ -76,6 +76,19 @@ fn input<'a>(
     }
 }
 
+/// A map holding one obstacle of radius 1 m at `(x, y)`.
+fn one_obstacle(x: f64, y: f64) -> MapSnapshot {
+    let mut map = MapSnapshot::default();
+    map.obstacles[0] = MapObstacle {
+        x,
+        y,
+        radius: 1.0,
+        ..Default::default()
+    };
+    map.count = 1;
+    map
+}
+
 #[test]
 fn all_solves_of_a_tick_share_the_iteration_budget() {
     // With `auto` a new conflict costs an extra candidate solve; with a tight budget the
@@ -112,14 +125,7 @@ fn selected_obstacles_far_from_the_plan_add_no_variable_and_change_nothing() {
     // One obstacle beside the lane, within activation_m of the plan, and six within
     // obstacle_range_m of the truck but 25 m to the side: the six are selected, get no
     // row and (now) no slack, and the commands are those of the map without them.
-    let mut near = MapSnapshot::default();
-    near.obstacles[0] = MapObstacle {
-        x: 25.0,
-        y: 3.5,
-        radius: 1.0,
-        ..Default::default()
-    };
-    near.count = 1;
+    let near = one_obstacle(25.0, 3.5);
     let mut crowded = near;
     for i in 0..6 {
         crowded.obstacles[1 + i] = MapObstacle {
@@ -200,14 +206,7 @@ fn tracking_hessian_in_register_blocks_matches_the_per_step_updates_bit_for_bit(
     // steps in order. Same operations in the same order per element, so equal to the bit.
     let mut m = mpc("\"auto\"");
     let path = lane(2.0);
-    let mut map = MapSnapshot::default();
-    map.obstacles[0] = MapObstacle {
-        x: 30.0,
-        y: 1.0,
-        radius: 1.0,
-        ..Default::default()
-    };
-    map.count = 1;
+    let map = one_obstacle(30.0, 1.0);
     let mut out = MpcOutput::default();
     for tick in 0..60u64 {
         let t = tick as f64 * 0.02;
