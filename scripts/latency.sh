@@ -5,6 +5,7 @@
 #   scripts/latency.sh --soak [--out DIR]              # the 10-minute soak (scripts/soak_10min.toml)
 #   scripts/latency.sh --by-hand [SCENARIO.toml]       # the three processes without truck-sim
 #   scripts/latency.sh --cpu N [SCENARIO.toml]         # controller and cyclictest both on CPU N
+#   scripts/latency.sh --cpu N --isolate [...]         # and every other movable thread off CPU N
 #
 # Installs rt-tests (cyclictest) with apt-get when it is missing, starts cyclictest at the
 # controller's SCHED_FIFO priority ([controller.realtime] fifo_priority of config/defaults/controller.toml)
@@ -24,6 +25,13 @@
 # controller (plant-sim, the planner and the recorder on the other CPUs), and --by-hand starts
 # plant-sim and the planner under taskset. Sharing CPU N with them added 5-15 µs to the
 # controller's median (session 16).
+# --isolate (with --cpu N; root) also moves every other thread of the machine that the kernel
+# lets move (user processes, and kernel threads without a fixed CPU, such as kdamond) off CPU N
+# for the run, and gives each its affinity back at the end, as `tuna --isolate` does. This
+# kernel runs preempt=none (/proc/cmdline), so a kernel thread on CPU N holds off a SCHED_FIFO
+# wake-up until it reaches a preemption point: kdamond runs for 1-12 ms stretches about four
+# times a second, and traced wake-ups of the controller and of cyclictest waited up to 690 µs
+# behind it (session 18). Per-CPU kernel threads (ksoftirqd/N, kworker/N) cannot move and stay.
 # Exit code: 0 when both ran, 1 when the run did not complete, 2 when something is missing.
 set -eu
 cd "$(dirname "$0")/.."
@@ -32,13 +40,15 @@ scenario=scenarios/one_obstacle.toml
 out=""
 by_hand=0
 cpu=""
+isolate=0
 while [ $# -gt 0 ]; do
     case "$1" in
         --soak) scenario=scripts/soak_10min.toml ;;
         --by-hand) by_hand=1 ;;
         --out) out="$2"; shift ;;
         --cpu) cpu="$2"; shift ;;
-        -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
+        --isolate) isolate=1 ;;
+        -h|--help) sed -n '2,35p' "$0"; exit 0 ;;
         *) scenario="$1" ;;
     esac
     shift
@@ -72,6 +82,35 @@ if [ -n "$cpu" ]; then
     aff="-a $cpu"
     others=$(seq 0 $(($(nproc --all) - 1)) | grep -vx "$cpu" | paste -sd, -)
     if [ -n "$others" ]; then rest="taskset -c $others"; fi
+fi
+if [ "$isolate" -eq 1 ]; then
+    [ -n "$cpu" ] || { echo "latency.sh: --isolate needs --cpu N" >&2; exit 2; }
+    [ -n "$others" ] || { echo "latency.sh: --isolate needs a second CPU" >&2; exit 2; }
+    saved="$out/affinity.saved"
+    : >"$saved"
+    # This shell first, so that everything it starts (truck-sim, which pins the controller to
+    # CPU N itself, and the Python at the end) starts off CPU N.
+    taskset -pc "$others" $$ >/dev/null
+    moved=0
+    for t in /proc/[0-9]*/task/[0-9]*; do
+        tid=${t##*/}
+        [ "$tid" = "$$" ] && continue
+        mask=$(taskset -pc "$tid" 2>/dev/null | sed 's/.*: //') || continue
+        [ -n "$mask" ] || continue
+        # Only threads that may run on CPU N now (its list holds N).
+        in=$(echo "$mask" | awk -v n="$cpu" -F, '{for(i=1;i<=NF;i++){split($i,r,"-"); if(r[2]=="")r[2]=r[1]; if(n>=r[1]&&n<=r[2]){print 1; exit}}}')
+        [ "$in" = 1 ] || continue
+        if taskset -pc "$others" "$tid" >/dev/null 2>&1; then
+            echo "$tid $mask" >>"$saved"
+            moved=$((moved + 1))
+        fi
+    done
+    restore() {
+        while read -r tid mask; do taskset -pc "$mask" "$tid" >/dev/null 2>&1 || true; done <"$saved"
+    }
+    trap restore EXIT
+    trap 'restore; exit 1' INT TERM
+    echo "latency.sh: --isolate moved $moved threads off CPU $cpu for the run (given back at the end; per-CPU kernel threads stay)" >&2
 fi
 
 # -m mlockall, -p priority, -i period, -h histogram up to 20 ms in 1 µs buckets, -q summary only.

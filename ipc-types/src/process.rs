@@ -137,12 +137,13 @@ fn cpus_of(set: &libc::cpu_set_t) -> Vec<usize> {
 
 /// Takes CPU `cpu` out of the calling thread's affinity mask, so that a controller pinned there
 /// has it to itself. Threads and processes started afterwards inherit the mask: called before
-/// any other thread starts, it is the whole process's. Returns the CPUs left, or why the mask
-/// was not changed (`cpu` not in it, the only CPU in it, or not permitted).
+/// any other thread starts, it is the whole process's. Returns the CPUs left (the mask as it is
+/// when `cpu` is already not in it: started off that CPU, as by `scripts/latency.sh --isolate`),
+/// or why the mask was not changed (`cpu` the only CPU in it, or not permitted).
 pub fn keep_off_cpu(cpu: usize) -> Result<Vec<usize>, String> {
     let mut set = affinity_mask()?;
     if !cpus_of(&set).contains(&cpu) {
-        return Err(format!("CPU {cpu} is not in this process's affinity mask"));
+        return Ok(cpus_of(&set));
     }
     // SAFETY: cpu is below the set's size in bits (it was found in it).
     unsafe { libc::CPU_CLR(cpu, &mut set) };
@@ -237,11 +238,9 @@ mod tests {
                 let expect: Vec<usize> = before.iter().copied().filter(|&c| c != cpu).collect();
                 assert_eq!(left, expect);
                 assert_eq!(affinity(), expect);
-                // A CPU no longer in the mask cannot be taken out again.
-                assert!(
-                    keep_off_cpu(cpu).is_err(),
-                    "CPU {cpu} is no longer in the mask"
-                );
+                // A CPU no longer in the mask is already off it: nothing changes.
+                assert_eq!(keep_off_cpu(cpu), Ok(expect.clone()));
+                assert_eq!(affinity(), expect);
                 set_affinity(&before);
             }
             Err(e) => {
