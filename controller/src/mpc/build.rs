@@ -50,16 +50,20 @@ impl LowLevelMpc {
     /// Condensing: `x_k = G_k z + c_k` (`gmat`, `cvec`) from `x0` and the linearised dynamics.
     ///
     /// `G_{k+1} = M_k⁻¹ (G_k + h ∂f/∂u E_k)` with the step's elimination
-    /// ([`super::model::EulerFactors::solve_rows`], about sixteen operations per column, row
-    /// by row over the columns in use) instead of the dense `A_k G_k + B_k E_k` (27 non-zeros
-    /// of `A_k` per column); `E_k` puts the inputs on the columns of step k's block. The
-    /// columns of the slacks and of the blocks after step k's stay zero.
+    /// ([`super::model::EulerFactors::solve_rows_from`], about sixteen operations per column,
+    /// row by row over the columns in use, read from `G_k` and written to `G_{k+1}` in one
+    /// pass) instead of the dense `A_k G_k + B_k E_k` (27 non-zeros of `A_k` per column);
+    /// `E_k` puts the inputs on the columns of step k's block. The columns of the slacks and of
+    /// the blocks after step k's stay zero.
     pub(super) fn build_dynamics(&mut self, x0: &State) {
         let n = self.n;
         let ns = self.ns();
         let nz = ns + 3 * self.nb;
-        for i in 0..NX {
-            self.gmat[i * nz..i * nz + nz].fill(0.0);
+        // The zero columns are written only when the widths change (nothing else writes `gmat`).
+        let zero = self.gmat_layout != (nz, ns);
+        self.gmat_layout = (nz, ns);
+        if zero {
+            self.gmat[..NX * nz].fill(0.0);
         }
         self.cvec[0] = *x0;
         for k in 0..n {
@@ -71,16 +75,34 @@ impl LowLevelMpc {
             let mut it = next.chunks_exact_mut(nz);
             let mut rows: [&mut [f64]; NX] =
                 core::array::from_fn(|_| it.next().expect("gmat holds N + 1 steps"));
-            for (i, row) in rows.iter_mut().enumerate() {
-                row[..ns].fill(0.0);
-                row[ns..hi].copy_from_slice(&cur[i * nz + ns..i * nz + hi]);
-                row[hi..nz].fill(0.0);
+            if zero {
+                for row in rows.iter_mut() {
+                    row[..ns].fill(0.0);
+                    row[hi..nz].fill(0.0);
+                }
             }
-            let mut rows = rows.map(|r| &mut r[ns..hi]);
+            // The columns before step k's input block: G_k's, solved straight into G_{k+1}'s
+            // rows; then the block's three, copied, given h ∂f/∂u, and solved (per column the
+            // same operations as copying all, adding the inputs and solving).
+            let [r0, r1, r2, r3, r4, r5, r6] = rows;
+            let (p0, i0) = r0[ns..hi].split_at_mut(base - ns);
+            let (p1, i1) = r1[ns..hi].split_at_mut(base - ns);
+            let (p2, i2) = r2[ns..hi].split_at_mut(base - ns);
+            let (p3, i3) = r3[ns..hi].split_at_mut(base - ns);
+            let (p4, i4) = r4[ns..hi].split_at_mut(base - ns);
+            let (p5, i5) = r5[ns..hi].split_at_mut(base - ns);
+            let (p6, i6) = r6[ns..hi].split_at_mut(base - ns);
+            let src: [&[f64]; NX] = core::array::from_fn(|i| &cur[i * nz + ns..i * nz + base]);
+            ef.solve_rows_from(src, [p0, p1, p2, p3, p4, p5, p6]);
+            let mut inputs: [&mut [f64]; NX] = [i0, i1, i2, i3, i4, i5, i6];
+            for (i, r) in inputs.iter_mut().enumerate() {
+                let c = &cur[i * nz + base..i * nz + hi];
+                (r[0], r[1], r[2]) = (c[0], c[1], c[2]);
+            }
             for j in 0..3 {
-                ef.add_input_rows(&mut rows, base - ns + j, j);
+                ef.add_input_rows(&mut inputs, j, j);
             }
-            ef.solve_rows(rows);
+            ef.solve_rows(inputs);
             self.cvec[k + 1] = self.a_mats[k] * self.cvec[k] + self.d_vecs[k];
         }
     }

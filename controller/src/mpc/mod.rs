@@ -356,6 +356,9 @@ pub struct LowLevelMpc {
     refs_sc: Vec<(f64, f64)>,
     ubar: Vec<Input>,
     gmat: Vec<f64>,
+    /// `(nz, ns)` of the last condensing: with the same widths, the columns of `gmat` that stay
+    /// zero (the slacks', the blocks' after each step's) are zero already.
+    gmat_layout: (usize, usize),
     cvec: Vec<State>,
     /// The four tracking rows of every step (lateral, longitudinal, heading, speed; row
     /// `4k + t`, the input columns only, stride `build::qterm_stride`, zero past the step's
@@ -533,6 +536,7 @@ impl LowLevelMpc {
             refs_sc: vec![(0.0, 1.0); n + 1],
             ubar: vec![Input::zeros(); n],
             gmat: vec![0.0; (n + 1) * NX * cap_n],
+            gmat_layout: (usize::MAX, usize::MAX),
             cvec: vec![State::zeros(); n + 1],
             qterms: vec![0.0; (n + 1) * 4 * build::qterm_stride(nb)],
             track_w: vec![[0.0; 4]; n + 1],

@@ -184,6 +184,35 @@ impl EulerFactors {
         }
     }
 
+    /// [`Self::solve_rows`] of the columns whose rows are `src`, written to `dst` (the same
+    /// lengths): `dst = M⁻¹ src` column by column with the same operations, so the same bits as
+    /// copying `src` into `dst` and solving there, in one pass over the memory instead of a
+    /// copy and then a solve.
+    #[inline]
+    pub fn solve_rows_from(&self, src: [&[f64]; NX], dst: [&mut [f64]; NX]) {
+        let [sx, sy, sv, spsi, sc, sei, sab] = src;
+        let [rx, ry, rv, rpsi, rc, rei, rab] = dst;
+        let len = rx.len();
+        let (ry, rv, rpsi) = (&mut ry[..len], &mut rv[..len], &mut rpsi[..len]);
+        let (rc, rei, rab) = (&mut rc[..len], &mut rei[..len], &mut rab[..len]);
+        let (sx, sy, sv, spsi) = (&sx[..len], &sy[..len], &sv[..len], &spsi[..len]);
+        let (sc, sei, sab) = (&sc[..len], &sei[..len], &sab[..len]);
+        for c in 0..len {
+            let y_ab = sab[c] * self.inv_ab;
+            let y_c = sc[c] * self.inv_c;
+            let y_v = (sv[c] - self.m_va * y_ab - self.m_ve * sei[c]) * self.inv_v;
+            let y_ei = sei[c] - self.m_ev * y_v;
+            let y_psi = spsi[c] - self.m_pv * y_v - self.m_pc * y_c;
+            rx[c] = sx[c] - self.m_xv * y_v - self.m_xp * y_psi;
+            ry[c] = sy[c] - self.m_yv * y_v - self.m_yp * y_psi;
+            rv[c] = y_v;
+            rpsi[c] = y_psi;
+            rc[c] = y_c;
+            rei[c] = y_ei;
+            rab[c] = y_ab;
+        }
+    }
+
     /// `r += h ∂f/∂u e_j` on the rows of [`Self::solve_rows`], at column `col`.
     #[inline]
     pub fn add_input_rows(&self, rows: &mut [&mut [f64]; NX], col: usize, j: usize) {

@@ -305,3 +305,63 @@ fn tracking_hessian_in_register_blocks_matches_the_per_step_updates_bit_for_bit(
         }
     }
 }
+
+#[test]
+fn condensing_in_one_pass_matches_the_column_solves_bit_for_bit_as_the_widths_change() {
+    // `build_dynamics` solves G_k's columns straight into G_{k+1}'s rows and leaves the zero
+    // columns (slacks, later blocks) as they are while the widths stay: against the plain
+    // form, each column of G_k plus h ∂f/∂u on step k's block, solved by `EulerFactors::solve`,
+    // every other column zero. A track that comes and goes changes the slack count (the
+    // width) between ticks, so the zero columns must follow.
+    let mut m = mpc("\"auto\"");
+    let path = lane(2.0);
+    let map = one_obstacle(30.0, 1.0);
+    let mut out = MpcOutput::default();
+    let mut widths = std::collections::BTreeSet::new();
+    for tick in 0..60u64 {
+        let t = tick as f64 * 0.02;
+        let tracks = if (20..40).contains(&tick) {
+            TrackList::default()
+        } else {
+            track(25.0, 8.0 - 2.0 * t, -std::f64::consts::FRAC_PI_2, 2.0)
+        };
+        let inp = input(6.0 * t, 0.0, 6.0, &path, &map, &tracks, tick);
+        m.step(&inp, &mut out);
+        if !m.build_only(&inp) {
+            continue;
+        }
+        let ns = m.ns();
+        let nz = ns + 3 * m.nb;
+        widths.insert(nz);
+        let g = |k: usize, st: usize, j: usize| m.gmat[(k * NX + st) * nz + j];
+        for j in 0..nz {
+            for st in 0..NX {
+                assert_eq!(g(0, st, j).to_bits(), 0, "tick {tick}: G_0");
+            }
+        }
+        for k in 0..m.n {
+            let ef = m.euler[k];
+            let base = ns + 3 * m.block_of[k];
+            let hi = base + 3;
+            for j in 0..nz {
+                let expect = if (ns..hi).contains(&j) {
+                    let mut r: [f64; NX] = core::array::from_fn(|st| g(k, st, j));
+                    if j >= base {
+                        ef.add_input(&mut r, j - base);
+                    }
+                    ef.solve(&r)
+                } else {
+                    [0.0; NX]
+                };
+                for st in 0..NX {
+                    assert_eq!(
+                        g(k + 1, st, j).to_bits(),
+                        expect[st].to_bits(),
+                        "tick {tick}, step {k}, state {st}, column {j} of {nz}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(widths.len() > 1, "the width never changed: {widths:?}");
+}
