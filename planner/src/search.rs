@@ -208,6 +208,80 @@ impl Ord for Open {
     }
 }
 
+/// Monotone priority queue of the heuristic's Dijkstra (a radix heap): every key pushed is at
+/// least the last one popped, which holds there (a distance plus a positive step). Keys are the
+/// bits of non-negative finite `f64` distances, which order as the distances do. An entry
+/// goes to the bucket of the highest bit in which its key differs from the last popped one;
+/// a pop takes bucket 0 (keys equal to the last) or, when that is empty, redistributes the
+/// lowest non-empty bucket around its smallest key. Each entry moves down at most 64 times,
+/// against a binary heap's sift over log n levels on every pop (6.5 % of the warm planner
+/// bench on `two_obstacles` went to `BinaryHeap::pop` here). Pop order among equal distances
+/// differs from the binary heap's, which leaves every final distance as it was: a cell's
+/// distance is the smallest `d + w·hres` over neighbours settled with smaller distances,
+/// whatever the order of equal ones. No allocation once the buckets have grown.
+struct RadixHeap {
+    buckets: [Vec<(u64, u32)>; 65],
+    last: u64,
+    len: usize,
+}
+
+impl RadixHeap {
+    fn new() -> Self {
+        Self {
+            buckets: core::array::from_fn(|_| Vec::new()),
+            last: 0,
+            len: 0,
+        }
+    }
+
+    fn clear(&mut self) {
+        for b in &mut self.buckets {
+            b.clear();
+        }
+        self.last = 0;
+        self.len = 0;
+    }
+
+    #[inline]
+    fn bucket(key: u64, last: u64) -> usize {
+        (64 - (key ^ last).leading_zeros()) as usize
+    }
+
+    /// Pushes `(d, cell)`; `d` non-negative and not below the last popped distance.
+    #[inline]
+    fn push(&mut self, d: f64, cell: u32) {
+        let key = d.to_bits();
+        debug_assert!(
+            d >= 0.0 && key >= self.last,
+            "radix heap keys must not decrease"
+        );
+        self.buckets[Self::bucket(key, self.last)].push((key, cell));
+        self.len += 1;
+    }
+
+    fn pop(&mut self) -> Option<(f64, u32)> {
+        if self.len == 0 {
+            return None;
+        }
+        if self.buckets[0].is_empty() {
+            let i = (1..65)
+                .find(|&i| !self.buckets[i].is_empty())
+                .expect("len counts the entries");
+            let mut moving = core::mem::take(&mut self.buckets[i]);
+            self.last = moving.iter().map(|&(k, _)| k).min().expect("non-empty");
+            for &(k, c) in &moving {
+                self.buckets[Self::bucket(k, self.last)].push((k, c));
+            }
+            moving.clear();
+            // Keep the emptied bucket's capacity for the next time it fills.
+            self.buckets[i] = moving;
+        }
+        let (k, c) = self.buckets[0].pop().expect("bucket 0 holds the minimum");
+        self.len -= 1;
+        Some((f64::from_bits(k), c))
+    }
+}
+
 /// Reusable hybrid A* workspace over one map.
 pub struct HybridAStar {
     b: Bounds,
@@ -235,7 +309,7 @@ pub struct HybridAStar {
     /// Piece curvatures of the start-ramp primitives.
     ramps: Vec<[f64; RAMP_PIECES]>,
     open: BinaryHeap<Open>,
-    dij: BinaryHeap<Open>,
+    dij: RadixHeap,
 }
 
 impl HybridAStar {
@@ -265,7 +339,7 @@ impl HybridAStar {
             nodes: Vec::with_capacity(1 << 14),
             ramps: Vec::with_capacity(256),
             open: BinaryHeap::with_capacity(1 << 14),
-            dij: BinaryHeap::with_capacity(1 << 12),
+            dij: RadixHeap::new(),
         }
     }
 
@@ -396,13 +470,13 @@ impl HybridAStar {
         };
         self.hgrid[g] = 0.0;
         self.dij.clear();
-        self.dij.push(Open(0.0, g as u32));
+        self.dij.push(0.0, g as u32);
         // The Dijkstra runs on the map's own cells only (padded indices `hpad..hpad + hnx0`): off
         // the map it would find ways round obstacles that no free pose can take.
         let hpad = (self.pad / HK) as isize;
         let (x_lo, x_hi) = (hpad, hpad + self.hnx0 as isize);
         let (y_lo, y_hi) = (hpad, hpad + self.hny0 as isize);
-        while let Some(Open(d, c)) = self.dij.pop() {
+        while let Some((d, c)) = self.dij.pop() {
             let c = c as usize;
             // Stale entry (the cell was reached more cheaply since). The distances are kept in
             // f64: with f32 storage a rounded-up distance let every duplicate entry through
@@ -443,7 +517,7 @@ impl HybridAStar {
                         continue;
                     }
                     self.hgrid[n] = nd;
-                    self.dij.push(Open(nd, n as u32));
+                    self.dij.push(nd, n as u32);
                 }
             }
         }
@@ -1025,4 +1099,55 @@ pub fn segments_free(
         p = arc(p.0, p.1, p.2, q.kappa, q.dir * q.length);
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radix_heap_pops_the_keys_of_a_binary_heap_in_the_same_order() {
+        // A Dijkstra-like load: every push is a popped key plus a positive step (1 or √2 cells,
+        // as the heuristic's grid), with many equal keys. The sequence of popped keys must be
+        // the binary heap's to the bit (among equal keys the cells may come in another order).
+        let mut r = RadixHeap::new();
+        let mut b = BinaryHeap::new();
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as u32
+        };
+        for round in 0..3 {
+            r.clear();
+            b.clear();
+            r.push(0.0, 0);
+            b.push(Open(0.0, 0));
+            let (mut popped, mut cells) = (0usize, 1u32);
+            while let Some((d, _)) = r.pop() {
+                let Open(e, _) = b.pop().expect("the same number of entries");
+                assert_eq!(d.to_bits(), e.to_bits(), "round {round}, pop {popped}");
+                popped += 1;
+                if cells < 20_000 {
+                    for _ in 0..(next() % 4) {
+                        let w = if next() % 2 == 0 {
+                            1.0
+                        } else {
+                            std::f64::consts::SQRT_2
+                        };
+                        let nd = d + w * 0.5;
+                        r.push(nd, cells);
+                        b.push(Open(nd, cells));
+                        cells += 1;
+                    }
+                }
+            }
+            assert!(
+                b.pop().is_none(),
+                "round {round}: the binary heap has entries left"
+            );
+            assert_eq!(popped, cells as usize, "round {round}");
+        }
+    }
 }
