@@ -84,17 +84,13 @@ impl LowLevelMpc {
             // The columns before step k's input block: G_k's, solved straight into G_{k+1}'s
             // rows; then the block's three, copied, given h ∂f/∂u, and solved (per column the
             // same operations as copying all, adding the inputs and solving).
-            let [r0, r1, r2, r3, r4, r5, r6] = rows;
-            let (p0, i0) = r0[ns..hi].split_at_mut(base - ns);
-            let (p1, i1) = r1[ns..hi].split_at_mut(base - ns);
-            let (p2, i2) = r2[ns..hi].split_at_mut(base - ns);
-            let (p3, i3) = r3[ns..hi].split_at_mut(base - ns);
-            let (p4, i4) = r4[ns..hi].split_at_mut(base - ns);
-            let (p5, i5) = r5[ns..hi].split_at_mut(base - ns);
-            let (p6, i6) = r6[ns..hi].split_at_mut(base - ns);
+            let mut plain: [&mut [f64]; NX] = Default::default();
+            let mut inputs: [&mut [f64]; NX] = Default::default();
+            for (i, row) in rows.into_iter().enumerate() {
+                (plain[i], inputs[i]) = row[ns..hi].split_at_mut(base - ns);
+            }
             let src: [&[f64]; NX] = core::array::from_fn(|i| &cur[i * nz + ns..i * nz + base]);
-            ef.solve_rows_from(src, [p0, p1, p2, p3, p4, p5, p6]);
-            let mut inputs: [&mut [f64]; NX] = [i0, i1, i2, i3, i4, i5, i6];
+            ef.solve_rows_from(src, plain);
             for (i, r) in inputs.iter_mut().enumerate() {
                 let c = &cur[i * nz + base..i * nz + hi];
                 (r[0], r[1], r[2]) = (c[0], c[1], c[2]);

@@ -187,7 +187,9 @@ impl EulerFactors {
     /// [`Self::solve_rows`] of the columns whose rows are `src`, written to `dst` (the same
     /// lengths): `dst = M⁻¹ src` column by column with the same operations, so the same bits as
     /// copying `src` into `dst` and solving there, in one pass over the memory instead of a
-    /// copy and then a solve.
+    /// copy and then a solve. (The loop body is written out as in [`Self::solve_rows`]: calling
+    /// [`Self::solve`] per column keeps the bits but measured 1.08× the QP build's p50 in eight
+    /// alternated deadline reports.)
     #[inline]
     pub fn solve_rows_from(&self, src: [&[f64]; NX], dst: [&mut [f64]; NX]) {
         let [sx, sy, sv, spsi, sc, sei, sab] = src;
