@@ -14,6 +14,13 @@
 //! solve on the ticks the MPC solved; the rest of a tick is the plan logic and the command
 //! limits.
 //!
+//! Before the replay the report spins for a second reading the clock and counts the gaps in
+//! which this thread did not run (the machine's stalls: interrupts, the kernel's scheduler
+//! tick, the host taking the vCPU); after it, it counts the first-pass ticks that took more than
+//! [`STALL_EXCESS_NS`] over their per-tick best and sets that beside what the stall rate
+//! predicts for a tick of the first pass's mean length. `DEADLINE_DUMP=FILE` writes every
+//! replayed tick's first-pass stages (ns) as one line each, with a header.
+//!
 //! `DEADLINE_METHOD=1|2|3|4|auto` replays every scenario under that moving-obstacle method
 //! instead of its own (`[controller] moving_obstacle_method`), for the worst case of a method.
 //!
@@ -21,6 +28,7 @@
 mod common;
 use common::record;
 use controller::tick::{ControllerCore, TickOutput};
+use std::io::Write;
 use std::time::Instant;
 
 const SCENARIOS: [&str; 9] = [
@@ -35,6 +43,53 @@ const SCENARIOS: [&str; 9] = [
     // The issue's load case: 10 static and 3 moving obstacles.
     "busy_road",
 ];
+
+/// A first-pass tick this much over its per-tick best counts as hit by a stall.
+const STALL_EXCESS_NS: u64 = 30_000;
+/// A clock gap of the probe longer than this is a stall (the loop itself reads the clock every
+/// few tens of nanoseconds).
+const STALL_GAP_NS: u64 = 10_000;
+
+/// What the probe saw: stalls per second, their p50 and max [µs], the share of the time lost.
+struct Stalls {
+    per_s: f64,
+    p50_us: f64,
+    max_us: f64,
+    lost: f64,
+}
+
+/// Spins for `secs` reading the clock and returns the gaps of more than [`STALL_GAP_NS`].
+fn stall_probe(secs: f64) -> Stalls {
+    let mut gaps: Vec<u64> = Vec::with_capacity(4096);
+    let t0 = Instant::now();
+    let mut prev = 0u64;
+    loop {
+        let t = t0.elapsed().as_nanos() as u64;
+        if t - prev > STALL_GAP_NS {
+            gaps.push(t - prev);
+        }
+        prev = t;
+        if t as f64 >= secs * 1e9 {
+            break;
+        }
+    }
+    let lost = gaps.iter().sum::<u64>() as f64 / (secs * 1e9);
+    let per_s = gaps.len() as f64 / secs;
+    if gaps.is_empty() {
+        return Stalls {
+            per_s,
+            p50_us: 0.0,
+            max_us: 0.0,
+            lost,
+        };
+    }
+    Stalls {
+        per_s,
+        p50_us: pct(&mut gaps, 0.5),
+        max_us: pct(&mut gaps, 1.0),
+        lost,
+    }
+}
 
 fn pct(v: &mut [u64], q: f64) -> f64 {
     v.sort_unstable();
@@ -83,6 +138,29 @@ fn main() {
     if let Some(m) = method {
         println!("every scenario under moving-obstacle method {}", m.as_str());
     }
+    let stalls = stall_probe(1.0);
+    println!(
+        "machine stalls (1 s spinning on the clock, gaps over {} µs): {:.0}/s, p50 {:.0} µs, \
+         max {:.0} µs, {:.1} % of the time",
+        STALL_GAP_NS / 1000,
+        stalls.per_s,
+        stalls.p50_us,
+        stalls.max_us,
+        100.0 * stalls.lost
+    );
+    let mut dump = std::env::var("DEADLINE_DUMP").ok().map(|p| {
+        let mut f = std::io::BufWriter::new(
+            std::fs::File::create(&p).unwrap_or_else(|e| panic!("DEADLINE_DUMP={p}: {e}")),
+        );
+        writeln!(
+            f,
+            "scenario tick first_ns best_ns estimator_ns supervisor_ns prepare_ns select_ns \
+             build_ns solve_ns qp_iterations qp_vars qp_rows"
+        )
+        .expect("DEADLINE_DUMP");
+        f
+    });
+    let mut hit = 0usize;
     let mut period_us = 0.0;
     let mut misses = 0usize;
     for name in SCENARIOS {
@@ -138,6 +216,24 @@ fn main() {
                 }
             }
             best_ticks.push(best_tick);
+            let first = ticks[ticks.len() - 1];
+            if first > best_tick + STALL_EXCESS_NS {
+                hit += 1;
+            }
+            if let Some(d) = dump.as_mut() {
+                let (v, r) = cores[0]
+                    .mpc_output()
+                    .map_or((0, 0), |m| (m.qp_vars, m.qp_rows));
+                let [p, se, b, so] = split;
+                writeln!(
+                    d,
+                    "{name} {} {first} {best_tick} {} {} {p} {se} {b} {so} {iterations} {v} {r}",
+                    f.tick,
+                    est_ns[est_ns.len() - 1],
+                    supervisor_ns[supervisor_ns.len() - 1],
+                )
+                .expect("DEADLINE_DUMP");
+            }
             slowest.push((best_tick, name, f.tick, split, iterations));
             if solved {
                 best_solves.push(best_solve);
@@ -160,6 +256,7 @@ fn main() {
         );
     }
     let n = ticks.len();
+    let mean_us = ticks.iter().sum::<u64>() as f64 / n as f64 / 1000.0;
     println!(
         "deadline report over {n} ticks of {} scenarios (period {period_us:.0} µs):",
         SCENARIOS.len()
@@ -192,6 +289,16 @@ fn main() {
         line(&mut supervisor_ns)
     );
     if passes > 1 {
+        // A stall that falls inside a tick adds its length to that tick only: the share of
+        // first-pass ticks that are hit is about the stall rate times the mean tick.
+        println!(
+            "  first-pass ticks more than {} µs over their best of {passes}: {:.2} % \
+             (the probe's {:.0} stalls/s x the mean first-pass tick {mean_us:.0} µs: {:.2} %)",
+            STALL_EXCESS_NS / 1000,
+            100.0 * hit as f64 / n as f64,
+            stalls.per_s,
+            100.0 * stalls.per_s * mean_us * 1e-6
+        );
         println!("  per-tick best of {passes} side-by-side passes:");
         println!("  full controller tick: {}", line(&mut best_ticks));
         println!("  QP solve:             {}", line(&mut best_solves));
