@@ -105,7 +105,23 @@ impl Cover {
         margin: f64,
         bound_margin: f64,
     ) -> bool {
-        let (s, c) = psi.sin_cos();
+        self.pose_free_sc(x, y, psi.sin_cos(), obstacles, b, margin, bound_margin)
+    }
+
+    /// [`Self::pose_free`] at a pose whose heading's `(sin ψ, cos ψ)` are given.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn pose_free_sc(
+        &self,
+        x: f64,
+        y: f64,
+        sc: (f64, f64),
+        obstacles: &[Circle],
+        b: &Bounds,
+        margin: f64,
+        bound_margin: f64,
+    ) -> bool {
+        let (s, c) = sc;
         for j in 0..self.n {
             let d = self.offsets[j];
             let cx = x + d * c;

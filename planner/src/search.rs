@@ -51,15 +51,28 @@ pub struct Segment {
 /// Pose after driving `s` metres (signed: negative reverses) at curvature `kappa` from `(x, y, ψ)`.
 #[inline]
 pub fn arc(x: f64, y: f64, psi: f64, kappa: f64, s: f64) -> (f64, f64, f64) {
+    arc_sc(x, y, psi, psi.sin_cos(), kappa, s).0
+}
+
+/// [`arc`] from a pose whose `(sin ψ, cos ψ)` are known: also returns those of the end pose's
+/// heading. The same values as `arc` and `ψ₂.sin_cos()`, with one sine and cosine evaluated
+/// instead of three (the search checks each pose it reaches with [`Cover::pose_free_sc`]).
+#[inline]
+pub fn arc_sc(
+    x: f64,
+    y: f64,
+    psi: f64,
+    sc: (f64, f64),
+    kappa: f64,
+    s: f64,
+) -> ((f64, f64, f64), (f64, f64)) {
+    let (sp, cp) = sc;
     if kappa.abs() < 1e-9 {
-        (x + s * psi.cos(), y + s * psi.sin(), psi)
+        ((x + s * cp, y + s * sp, psi), sc)
     } else {
         let p2 = psi + kappa * s;
-        (
-            x + (p2.sin() - psi.sin()) / kappa,
-            y - (p2.cos() - psi.cos()) / kappa,
-            p2,
-        )
+        let (s2, c2) = p2.sin_cos();
+        ((x + (s2 - sp) / kappa, y - (c2 - cp) / kappa, p2), (s2, c2))
     }
 }
 
@@ -390,14 +403,14 @@ impl HybridAStar {
         &self,
         x: f64,
         y: f64,
-        psi: f64,
+        sc: (f64, f64),
         obstacles: &[Circle],
         cover: &Cover,
         s: &SearchSettings,
     ) -> bool {
         let b = &self.b;
         let res = s.resolution;
-        let (sn, cs) = psi.sin_cos();
+        let (sn, cs) = sc;
         let need = (cover.radius + s.margin + 0.71 * res) as f32;
         let mut all_far = true;
         for j in 0..cover.n {
@@ -413,7 +426,7 @@ impl HybridAStar {
                 _ => all_far = false,
             }
         }
-        all_far || cover.pose_free(x, y, psi, obstacles, b, s.margin, s.bound_margin)
+        all_far || cover.pose_free_sc(x, y, sc, obstacles, b, s.margin, s.bound_margin)
     }
 
     fn segments_free(
@@ -425,21 +438,23 @@ impl HybridAStar {
         s: &SearchSettings,
     ) -> bool {
         let mut p = start;
+        let mut sc = p.2.sin_cos();
         for q in segs {
             let n = ((q.length / 0.5).ceil() as usize).max(1);
             for i in 1..=n {
-                let r = arc(
+                let (r, rsc) = arc_sc(
                     p.0,
                     p.1,
                     p.2,
+                    sc,
                     q.kappa,
                     q.dir * q.length * i as f64 / n as f64,
                 );
-                if !self.free(r.0, r.1, r.2, obstacles, cover, s) {
+                if !self.free(r.0, r.1, rsc, obstacles, cover, s) {
                     return false;
                 }
             }
-            p = arc(p.0, p.1, p.2, q.kappa, q.dir * q.length);
+            (p, sc) = arc_sc(p.0, p.1, p.2, sc, q.kappa, q.dir * q.length);
         }
         true
     }
@@ -699,6 +714,8 @@ impl HybridAStar {
                     }
                 }
             }
+            // Every primitive starts from the node's heading.
+            let node_sc = n.psi.sin_cos();
             for di in 0..2 {
                 let dir = if di == 0 { 1.0 } else { -1.0 };
                 if dir < 0.0 && !s.reverse {
@@ -722,6 +739,7 @@ impl HybridAStar {
                     };
                     let mut ok = true;
                     let mut p = (n.x, n.y, n.psi);
+                    let mut psc = node_sc;
                     let (kappa_end, t_end, v_end, pieces) = if ramping {
                         let mut pieces = [0.0; RAMP_PIECES];
                         let (mut kc, mut t, mut v) = (n.kappa, n.t, v0);
@@ -738,17 +756,18 @@ impl HybridAStar {
                                 kc
                             };
                             for i in 1..=piece_sub {
-                                let r = arc(
+                                let (r, rsc) = arc_sc(
                                     p.0,
                                     p.1,
                                     p.2,
+                                    psc,
                                     *pc,
                                     dir * piece * i as f64 / piece_sub as f64,
                                 );
-                                if !cover.pose_free(
+                                if !cover.pose_free_sc(
                                     r.0,
                                     r.1,
-                                    r.2,
+                                    rsc,
                                     obstacles,
                                     &b,
                                     s.margin,
@@ -758,7 +777,7 @@ impl HybridAStar {
                                     break 'ramp;
                                 }
                             }
-                            p = arc(p.0, p.1, p.2, *pc, dir * piece);
+                            (p, psc) = arc_sc(p.0, p.1, p.2, psc, *pc, dir * piece);
                             kc += dk;
                             t += dt;
                             v = v1;
@@ -776,11 +795,12 @@ impl HybridAStar {
                         (kc, t, v, Some(pieces))
                     } else {
                         for i in 1..=sub {
-                            p = arc(n.x, n.y, n.psi, kappa, dir * s.step * i as f64 / sub as f64);
-                            if !cover.pose_free(
+                            let step = dir * s.step * i as f64 / sub as f64;
+                            (p, psc) = arc_sc(n.x, n.y, n.psi, node_sc, kappa, step);
+                            if !cover.pose_free_sc(
                                 p.0,
                                 p.1,
-                                p.2,
+                                psc,
                                 obstacles,
                                 &b,
                                 s.margin,
@@ -1082,21 +1102,23 @@ pub fn segments_free(
     bound_margin: f64,
 ) -> bool {
     let mut p = start;
+    let mut sc = p.2.sin_cos();
     for q in segs {
         let n = ((q.length / 0.5).ceil() as usize).max(1);
         for i in 1..=n {
-            let r = arc(
+            let (r, rsc) = arc_sc(
                 p.0,
                 p.1,
                 p.2,
+                sc,
                 q.kappa,
                 q.dir * q.length * i as f64 / n as f64,
             );
-            if !cover.pose_free(r.0, r.1, r.2, obstacles, b, margin, bound_margin) {
+            if !cover.pose_free_sc(r.0, r.1, rsc, obstacles, b, margin, bound_margin) {
                 return false;
             }
         }
-        p = arc(p.0, p.1, p.2, q.kappa, q.dir * q.length);
+        (p, sc) = arc_sc(p.0, p.1, p.2, sc, q.kappa, q.dir * q.length);
     }
     true
 }
@@ -1104,6 +1126,37 @@ pub fn segments_free(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn arc_from_known_sines_is_arc_and_its_end_heading_sines_to_the_bit() {
+        // The search chains arc_sc from each pose's carried (sin ψ, cos ψ); its poses and the
+        // sines handed to the collision check must be those of arc and ψ.sin_cos() exactly.
+        let mut seed = 987654321u64;
+        let mut u = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for i in 0..20_000 {
+            let (x, y) = (200.0 * u() - 100.0, 200.0 * u() - 100.0);
+            let psi = 40.0 * u() - 20.0;
+            // Straight (|κ| < 1e-9) now and then, else up to the search's curvatures.
+            let kappa = if i % 7 == 0 { 1e-10 } else { 0.4 * u() - 0.2 };
+            let len = 12.0 * u() - 6.0;
+            let (p, sc) = arc_sc(x, y, psi, psi.sin_cos(), kappa, len);
+            let q = arc(x, y, psi, kappa, len);
+            assert_eq!(
+                (p.0.to_bits(), p.1.to_bits(), p.2.to_bits()),
+                (q.0.to_bits(), q.1.to_bits(), q.2.to_bits())
+            );
+            let want = q.2.sin_cos();
+            assert_eq!(
+                (sc.0.to_bits(), sc.1.to_bits()),
+                (want.0.to_bits(), want.1.to_bits())
+            );
+        }
+    }
 
     #[test]
     fn radix_heap_pops_the_keys_of_a_binary_heap_in_the_same_order() {
