@@ -16,6 +16,7 @@
 //! The planner runs in its own lower-priority process, so it allocates while planning.
 
 pub mod collision;
+pub mod ipm;
 pub mod model;
 mod replan;
 mod resample;
@@ -213,6 +214,16 @@ pub fn circles(obstacles: &[MapObstacle]) -> Vec<Circle> {
         .collect()
 }
 
+/// The QP backend of the SCP subproblems: [`scp::QpBackend::Ipm`] when the environment
+/// variable `PLANNER_QP` is `ipm` (read when a planner is built; for experiments), else
+/// Clarabel.
+pub fn qp_backend_from_env() -> scp::QpBackend {
+    match std::env::var("PLANNER_QP").as_deref() {
+        Ok("ipm") => scp::QpBackend::Ipm,
+        _ => scp::QpBackend::Clarabel,
+    }
+}
+
 /// The high-level planner.
 pub struct HighLevelPlanner {
     fp: Footprint,
@@ -322,6 +333,7 @@ impl HighLevelPlanner {
             step_tolerance: p.scp_step_tolerance,
             trust_m: p.trust_region_m,
             penalty: p.penalty_weight,
+            qp_backend: qp_backend_from_env(),
         };
         let lim = ProfileLimits {
             v_forward: v_max,
@@ -357,6 +369,11 @@ impl HighLevelPlanner {
     /// and 0 collisions with it off. Pure pursuit drives reverse starts.
     pub fn set_break_repeats(&mut self, on: bool) {
         self.break_repeats = on;
+    }
+
+    /// Selects the QP solver of the SCP subproblems (default: Clarabel, or `PLANNER_QP`).
+    pub fn set_qp_backend(&mut self, backend: scp::QpBackend) {
+        self.ocp.qp_backend = backend;
     }
 
     /// The optimal control problem's settings (weights, limits).

@@ -32,6 +32,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::collision::{Bounds, Circle, Cover};
+use super::ipm::{IpmSettings, IpmSolver};
 use super::model::{interval, interval_jacobians, Input, State};
 use super::warm::Trajectory;
 use clarabel::algebra::CscMatrix;
@@ -89,6 +90,129 @@ pub struct OcpSettings {
     pub trust_m: f64,
     /// ℓ1 penalty weight.
     pub penalty: f64,
+    /// Solver of the convex subproblems.
+    pub qp_backend: QpBackend,
+}
+
+/// The QP solver of the subproblems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum QpBackend {
+    /// Clarabel's interior-point solver (KKT system of all rows).
+    #[default]
+    Clarabel,
+    /// [`crate::ipm`]: the inequality rows eliminated into the Hessian (reduced KKT system).
+    Ipm,
+}
+
+/// One QP solver of either backend, used the same way by [`solve`].
+enum QpSolver {
+    Clarabel(Box<DefaultSolver<f64>>),
+    Ipm(Box<IpmSolver>),
+}
+
+fn ipm_settings(s: &DefaultSettings<f64>) -> IpmSettings {
+    IpmSettings {
+        tol_gap_abs: s.tol_gap_abs,
+        tol_gap_rel: s.tol_gap_rel,
+        tol_feas: s.tol_feas,
+        max_iter: s.max_iter,
+        time_limit: s.time_limit,
+        ..IpmSettings::default()
+    }
+}
+
+impl QpSolver {
+    /// A solver of `backend` for the data; `neq` equality rows first, the others `≤`.
+    fn new(
+        backend: QpBackend,
+        p: &CscMatrix<f64>,
+        q: &[f64],
+        a: &CscMatrix<f64>,
+        b: &[f64],
+        neq: usize,
+        settings: &DefaultSettings<f64>,
+    ) -> Option<Self> {
+        match backend {
+            QpBackend::Clarabel => {
+                let cones = [
+                    SupportedConeT::ZeroConeT(neq),
+                    SupportedConeT::NonnegativeConeT(b.len() - neq),
+                ];
+                DefaultSolver::new(p, q, a, b, &cones, settings.clone())
+                    .ok()
+                    .map(|s| Self::Clarabel(Box::new(s)))
+            }
+            QpBackend::Ipm => IpmSolver::new(p, q, a, b, neq, ipm_settings(settings))
+                .ok()
+                .map(|s| Self::Ipm(Box::new(s))),
+        }
+    }
+
+    /// New settings and values (same pattern); `false` when the solver refuses them.
+    // `&Vec`: Clarabel's update_data takes the vectors as sized data types.
+    #[allow(clippy::ptr_arg)]
+    fn update(
+        &mut self,
+        settings: &DefaultSettings<f64>,
+        p_values: &Vec<f64>,
+        q: &Vec<f64>,
+        a_values: &Vec<f64>,
+        b: &Vec<f64>,
+    ) -> bool {
+        match self {
+            Self::Clarabel(sv) => {
+                sv.update_settings(settings.clone()).is_ok()
+                    && sv.update_data(p_values, q, a_values, b).is_ok()
+            }
+            Self::Ipm(sv) => {
+                sv.settings = ipm_settings(settings);
+                sv.update_data(p_values, q, a_values, b).is_ok()
+            }
+        }
+    }
+
+    fn solve(&mut self) {
+        match self {
+            Self::Clarabel(sv) => sv.solve(),
+            Self::Ipm(sv) => sv.solve(),
+        }
+    }
+
+    fn x(&self) -> &[f64] {
+        match self {
+            Self::Clarabel(sv) => &sv.solution.x,
+            Self::Ipm(sv) => &sv.solution.x,
+        }
+    }
+
+    /// Duals (Clarabel's sign convention: `P x + q + Aᵀ z = 0`).
+    fn z(&self) -> &[f64] {
+        match self {
+            Self::Clarabel(sv) => &sv.solution.z,
+            Self::Ipm(sv) => &sv.solution.z,
+        }
+    }
+
+    fn status(&self) -> SolverStatus {
+        match self {
+            Self::Clarabel(sv) => sv.solution.status,
+            Self::Ipm(sv) => sv.solution.status,
+        }
+    }
+
+    fn iterations(&self) -> u32 {
+        match self {
+            Self::Clarabel(sv) => sv.solution.iterations,
+            Self::Ipm(sv) => sv.solution.iterations,
+        }
+    }
+
+    fn obj_val(&self) -> f64 {
+        match self {
+            Self::Clarabel(sv) => sv.solution.obj_val,
+            Self::Ipm(sv) => sv.solution.obj_val,
+        }
+    }
 }
 
 /// Outcome of one SCP run.
@@ -502,7 +626,7 @@ pub fn solve(
     // for twice the trust region ([`ENTER_WIDENING`]); between builds only a row that the current
     // trust region can reach forces a new pattern (measured: rebuilds per plan on the six
     // scenarios 1/2/3/1/2/2 -> 1/2/2/1/2/1, rows +0-6 %).
-    let mut qp: Option<DefaultSolver<f64>> = None;
+    let mut qp: Option<QpSolver> = None;
     // The triplet patterns of the solver's A and P, and the value buffers of an update.
     let mut patterns: Option<(Pattern, Pattern)> = None;
     let (mut a_values, mut p_values) = (Vec::new(), Vec::new());
@@ -827,10 +951,6 @@ pub fn solve(
             }
             a
         };
-        let cones = [
-            SupportedConeT::ZeroConeT(neq),
-            SupportedConeT::NonnegativeConeT(m - neq),
-        ];
         out.build_time += t_build.elapsed();
         let t_qp = Instant::now();
         // Same pattern as the previous subproblem: update in place, the values handed over in
@@ -839,15 +959,14 @@ pub fn solve(
             (Some(sv), Some((pa, pp))) if pa.matches(&ri, &ci) && pp.matches(&pi, &pj) => {
                 pa.values(&vv, &mut a_values);
                 pp.values(&pv, &mut p_values);
-                sv.update_settings(settings.clone()).is_ok()
-                    && sv.update_data(&p_values, &q, &a_values, &bvec).is_ok()
+                sv.update(&settings, &p_values, &q, &a_values, &bvec)
             }
             _ => false,
         };
         if !reused {
             let (amat, pa) = Pattern::build(m, nvar, &ri, &ci, &vv);
             let (pmat, pp) = Pattern::build(nvar, nvar, &pi, &pj, &pv);
-            qp = DefaultSolver::new(&pmat, &q, &amat, &bvec, &cones, settings.clone()).ok();
+            qp = QpSolver::new(s.qp_backend, &pmat, &q, &amat, &bvec, neq, &settings);
             patterns = Some((pa, pp));
         }
         let Some(solver) = qp.as_mut() else {
@@ -856,9 +975,9 @@ pub fn solve(
         };
         solver.solve();
         out.qp_time += t_qp.elapsed();
-        out.qp_iterations += solver.solution.iterations as usize;
+        out.qp_iterations += solver.iterations() as usize;
 
-        let st = solver.solution.status;
+        let st = solver.status();
         if !matches!(st, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             if matches!(st, SolverStatus::MaxTime) {
                 out.out_of_time = true;
@@ -874,8 +993,8 @@ pub fn solve(
             }
             continue;
         }
-        let z = &solver.solution.x;
-        let y = &solver.solution.z;
+        let z = solver.x();
+        let y = solver.z();
         // Stationarity at the linearisation point z̄ with the QP's multipliers (trust region left out).
         {
             let mut zb = vec![0.0; nvar];
@@ -939,7 +1058,7 @@ pub fn solve(
         cand.h = z[ih].max(h_min);
         step = step.max((cand.h - hb).abs() / (TR_H * hb));
         out.step_norm = step;
-        let model = solver.solution.obj_val + {
+        let model = solver.obj_val() + {
             // Constant of the model: J(z̄) − m_lin(z̄) with σ = e = 0 parts dropped.
             let mut c = objective(&cur, s);
             let mut zb = vec![0.0; nvar];

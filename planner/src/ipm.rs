@@ -1,0 +1,928 @@
+//! A primal-dual interior-point QP solver (Mehrotra predictor-corrector) that factors the
+//! reduced KKT system: the inequality rows are eliminated into the Hessian.
+//!
+//! Problem, in Clarabel's input form: `minimise ½ xᵀ P x + qᵀ x` subject to `A x + s = b`, the
+//! first `neq` rows of `A` equalities (`s = 0`, Clarabel's `ZeroConeT(neq)`) and the remaining
+//! `mi = m − neq` rows inequalities (`s ≥ 0`, `NonnegativeConeT(mi)`). `P` is upper triangular.
+//! The duals follow Clarabel's sign convention: `P x + q + Aᵀ z = 0` at the solution, `z ≥ 0`
+//! on the inequality rows.
+//!
+//! Each Newton step eliminates `s` and the inequality duals `z_I`:
+//! `[P + A_Iᵀ W A_I + δ I, A_Eᵀ; A_E, −δ I] [dx; dy] = rhs`, `W = diag(z_I / s)`, a
+//! quasi-definite matrix of dimension `n + neq` factored with Clarabel's QDLDL. Its sparsity
+//! pattern (and the AMD ordering and symbolic factorisation) is built once per data pattern;
+//! every iteration rewrites the values only, through a precomputed list of where each
+//! inequality row's products `W_r a_ri a_rj` land.
+//!
+//! Stopping as Clarabel's (`res_primal`, `res_dual` relative to the norms of `b`/`q` and of the
+//! iterate, gap `|pobj − dobj|` absolute or relative). No equilibration, no infeasibility
+//! certificate: an infeasible problem ends with `MaxIterations` or `NumericalError`.
+// Index loops mirror the equations' subscripts.
+#![allow(clippy::needless_range_loop)]
+
+use clarabel::algebra::CscMatrix;
+use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettings};
+use clarabel::solver::SolverStatus;
+use std::time::Instant;
+
+/// Settings (the subset of Clarabel's the planner uses).
+#[derive(Debug, Clone, Copy)]
+pub struct IpmSettings {
+    /// Absolute duality gap tolerance.
+    pub tol_gap_abs: f64,
+    /// Relative duality gap tolerance.
+    pub tol_gap_rel: f64,
+    /// Relative primal and dual residual tolerance.
+    pub tol_feas: f64,
+    /// Interior-point iteration limit.
+    pub max_iter: u32,
+    /// Wall-time limit [s] of one solve.
+    pub time_limit: f64,
+    /// Static regularisation δ of both blocks of the reduced KKT matrix.
+    pub static_reg: f64,
+    /// Iterative refinement steps (at most) of each Newton solve against the unregularised
+    /// system.
+    pub refine_steps: u32,
+}
+
+impl Default for IpmSettings {
+    fn default() -> Self {
+        Self {
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+            tol_feas: 1e-8,
+            max_iter: 200,
+            time_limit: f64::INFINITY,
+            static_reg: 1e-8,
+            refine_steps: 2,
+        }
+    }
+}
+
+/// The result of a solve (the fields the planner reads from Clarabel's).
+#[derive(Debug, Clone, Default)]
+pub struct IpmSolution {
+    /// Primal solution.
+    pub x: Vec<f64>,
+    /// Duals of all rows (equalities first), Clarabel's sign convention.
+    pub z: Vec<f64>,
+    /// Slacks of all rows (0 on the equalities).
+    pub s: Vec<f64>,
+    /// Outcome.
+    pub status: SolverStatus,
+    /// Interior-point iterations (Newton steps taken).
+    pub iterations: u32,
+    /// Primal objective `½ xᵀ P x + qᵀ x`.
+    pub obj_val: f64,
+}
+
+/// Why the solver cannot be built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IpmError {
+    /// Dimensions of the data do not agree.
+    Dimension,
+    /// The factorisation's set-up failed.
+    Factorisation,
+}
+
+/// The solver for one data pattern; [`IpmSolver::update_data`] replaces the values.
+pub struct IpmSolver {
+    n: usize,
+    neq: usize,
+    mi: usize,
+    p: CscMatrix<f64>,
+    q: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    /// Settings of the next solve.
+    pub settings: IpmSettings,
+    /// Result of the last solve.
+    pub solution: IpmSolution,
+    // Reduced KKT matrix: values in the CSC order of its upper triangle.
+    kkt_vals: Vec<f64>,
+    kkt_idx: Vec<usize>,
+    p_slot: Vec<usize>,
+    /// KKT slot of each non-zero of A in an equality row (`usize::MAX` for inequality rows).
+    a_slot: Vec<usize>,
+    x_diag: Vec<usize>,
+    y_diag: Vec<usize>,
+    // Contributions W_r a[ka] a[kb] of inequality row r to KKT slot `w_slot`.
+    w_slot: Vec<usize>,
+    w_row: Vec<usize>,
+    w_ka: Vec<usize>,
+    w_kb: Vec<usize>,
+    ldl: QDLDLFactorisation<f64>,
+    // Workspace.
+    w: Vec<f64>,
+    y: Vec<f64>,
+    zi: Vec<f64>,
+    si: Vec<f64>,
+    rd: Vec<f64>,
+    re: Vec<f64>,
+    ri: Vec<f64>,
+    rc: Vec<f64>,
+    dx: Vec<f64>,
+    dy: Vec<f64>,
+    dz: Vec<f64>,
+    ds: Vec<f64>,
+    dza: Vec<f64>,
+    dsa: Vec<f64>,
+    rhs: Vec<f64>,
+    sol: Vec<f64>,
+    res: Vec<f64>,
+    tmp_n: Vec<f64>,
+    tmp_m: Vec<f64>,
+}
+
+/// `out = P x` for the upper triangle `P` (symmetric product).
+fn sym_mul(p: &CscMatrix<f64>, x: &[f64], out: &mut [f64]) {
+    out.fill(0.0);
+    for j in 0..p.n {
+        for k in p.colptr[j]..p.colptr[j + 1] {
+            let (i, v) = (p.rowval[k], p.nzval[k]);
+            out[i] += v * x[j];
+            if i != j {
+                out[j] += v * x[i];
+            }
+        }
+    }
+}
+
+/// `out = A x` (all rows).
+fn mul(a: &CscMatrix<f64>, x: &[f64], out: &mut [f64]) {
+    out.fill(0.0);
+    for j in 0..a.n {
+        let xj = x[j];
+        for k in a.colptr[j]..a.colptr[j + 1] {
+            out[a.rowval[k]] += a.nzval[k] * xj;
+        }
+    }
+}
+
+/// `out += Aᵀ y` (all rows).
+fn add_tmul(a: &CscMatrix<f64>, y: &[f64], out: &mut [f64]) {
+    for j in 0..a.n {
+        let mut acc = 0.0;
+        for k in a.colptr[j]..a.colptr[j + 1] {
+            acc += a.nzval[k] * y[a.rowval[k]];
+        }
+        out[j] += acc;
+    }
+}
+
+fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Largest step `α ≤ 1` with `v + α dv ≥ 0`.
+fn max_step(v: &[f64], dv: &[f64]) -> f64 {
+    let mut a = 1.0f64;
+    for (&x, &d) in v.iter().zip(dv) {
+        if d < 0.0 {
+            a = a.min(-x / d);
+        }
+    }
+    a
+}
+
+impl IpmSolver {
+    /// Builds the solver: `P` upper triangular `n × n`, `A` `m × n` with its first `neq` rows
+    /// equalities and the others inequalities, `q` of length `n`, `b` of length `m`.
+    pub fn new(
+        p: &CscMatrix<f64>,
+        q: &[f64],
+        a: &CscMatrix<f64>,
+        b: &[f64],
+        neq: usize,
+        settings: IpmSettings,
+    ) -> Result<Self, IpmError> {
+        let n = q.len();
+        let m = b.len();
+        if p.m != n || p.n != n || a.n != n || a.m != m || neq > m {
+            return Err(IpmError::Dimension);
+        }
+        let mi = m - neq;
+        let dim = n + neq;
+        // Inequality rows as lists of A's non-zero indices.
+        let mut rows: Vec<Vec<usize>> = vec![Vec::new(); mi];
+        for j in 0..n {
+            for k in a.colptr[j]..a.colptr[j + 1] {
+                let r = a.rowval[k];
+                if r >= neq {
+                    rows[r - neq].push(k);
+                }
+            }
+        }
+        // Upper-triangle pattern (col, row) of the reduced KKT matrix.
+        let mut pat: Vec<(usize, usize)> = Vec::new();
+        for j in 0..n {
+            for k in p.colptr[j]..p.colptr[j + 1] {
+                let i = p.rowval[k];
+                pat.push((i.max(j), i.min(j)));
+            }
+        }
+        for i in 0..dim {
+            pat.push((i, i));
+        }
+        for j in 0..n {
+            for k in a.colptr[j]..a.colptr[j + 1] {
+                let r = a.rowval[k];
+                if r < neq {
+                    pat.push((n + r, j));
+                }
+            }
+        }
+        let colof = |k: usize| a.colptr.partition_point(|&c| c <= k) - 1;
+        let mut pairs: Vec<(usize, usize, usize)> = Vec::new(); // (row, ka, kb)
+        for (r, ks) in rows.iter().enumerate() {
+            for (ia, &ka) in ks.iter().enumerate() {
+                for &kb in &ks[ia..] {
+                    let (ca, cb) = (colof(ka), colof(kb));
+                    pat.push((ca.max(cb), ca.min(cb)));
+                    pairs.push((r, ka, kb));
+                }
+            }
+        }
+        pat.sort_unstable();
+        pat.dedup();
+        let mut colptr = vec![0usize; dim + 1];
+        for &(c, _) in &pat {
+            colptr[c + 1] += 1;
+        }
+        for c in 0..dim {
+            colptr[c + 1] += colptr[c];
+        }
+        let rowval: Vec<usize> = pat.iter().map(|&(_, r)| r).collect();
+        let nnz = rowval.len();
+        let slot = |r: usize, c: usize| {
+            let (s, e) = (colptr[c], colptr[c + 1]);
+            s + rowval[s..e].partition_point(|&x| x < r)
+        };
+        let mut p_slot = Vec::with_capacity(p.nzval.len());
+        for j in 0..n {
+            for k in p.colptr[j]..p.colptr[j + 1] {
+                let i = p.rowval[k];
+                p_slot.push(slot(i.min(j), i.max(j)));
+            }
+        }
+        let mut a_slot = vec![usize::MAX; a.nzval.len()];
+        for j in 0..n {
+            for k in a.colptr[j]..a.colptr[j + 1] {
+                let r = a.rowval[k];
+                if r < neq {
+                    a_slot[k] = slot(j, n + r);
+                }
+            }
+        }
+        let x_diag: Vec<usize> = (0..n).map(|i| slot(i, i)).collect();
+        let y_diag: Vec<usize> = (n..dim).map(|i| slot(i, i)).collect();
+        let (mut w_slot, mut w_row, mut w_ka, mut w_kb) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for &(r, ka, kb) in &pairs {
+            let (ca, cb) = (colof(ka), colof(kb));
+            w_slot.push(slot(ca.min(cb), ca.max(cb)));
+            w_row.push(r);
+            w_ka.push(ka);
+            w_kb.push(kb);
+        }
+        // Symbolic factorisation (and AMD ordering) on the pattern with unit values.
+        let mut init = vec![0.0; nnz];
+        for &k in &x_diag {
+            init[k] = 1.0;
+        }
+        for &k in &y_diag {
+            init[k] = -1.0;
+        }
+        let kkt = CscMatrix::new(dim, dim, colptr, rowval, init);
+        let mut dsigns = vec![1i8; dim];
+        for d in dsigns.iter_mut().skip(n) {
+            *d = -1;
+        }
+        let ldl = QDLDLFactorisation::new(
+            &kkt,
+            Some(QDLDLSettings {
+                Dsigns: Some(dsigns),
+                regularize_enable: true,
+                regularize_eps: 1e-13,
+                regularize_delta: 2e-7,
+                ..QDLDLSettings::default()
+            }),
+        )
+        .map_err(|_| IpmError::Factorisation)?;
+        Ok(Self {
+            n,
+            neq,
+            mi,
+            p: p.clone(),
+            q: q.to_vec(),
+            a: a.clone(),
+            b: b.to_vec(),
+            settings,
+            solution: IpmSolution {
+                x: vec![0.0; n],
+                z: vec![0.0; m],
+                s: vec![0.0; m],
+                status: SolverStatus::Unsolved,
+                iterations: 0,
+                obj_val: f64::NAN,
+            },
+            kkt_vals: vec![0.0; nnz],
+            kkt_idx: (0..nnz).collect(),
+            p_slot,
+            a_slot,
+            x_diag,
+            y_diag,
+            w_slot,
+            w_row,
+            w_ka,
+            w_kb,
+            ldl,
+            w: vec![0.0; mi],
+            y: vec![0.0; neq],
+            zi: vec![0.0; mi],
+            si: vec![0.0; mi],
+            rd: vec![0.0; n],
+            re: vec![0.0; neq],
+            ri: vec![0.0; mi],
+            rc: vec![0.0; mi],
+            dx: vec![0.0; n],
+            dy: vec![0.0; neq],
+            dz: vec![0.0; mi],
+            ds: vec![0.0; mi],
+            dza: vec![0.0; mi],
+            dsa: vec![0.0; mi],
+            rhs: vec![0.0; dim],
+            sol: vec![0.0; dim],
+            res: vec![0.0; dim],
+            tmp_n: vec![0.0; n],
+            tmp_m: vec![0.0; m],
+        })
+    }
+
+    /// New values with the same sparsity pattern: `p_values` and `a_values` in the CSC order
+    /// of the matrices given to [`Self::new`].
+    pub fn update_data(
+        &mut self,
+        p_values: &[f64],
+        q: &[f64],
+        a_values: &[f64],
+        b: &[f64],
+    ) -> Result<(), IpmError> {
+        if p_values.len() != self.p.nzval.len()
+            || a_values.len() != self.a.nzval.len()
+            || q.len() != self.q.len()
+            || b.len() != self.b.len()
+        {
+            return Err(IpmError::Dimension);
+        }
+        self.p.nzval.copy_from_slice(p_values);
+        self.a.nzval.copy_from_slice(a_values);
+        self.q.copy_from_slice(q);
+        self.b.copy_from_slice(b);
+        Ok(())
+    }
+
+    /// Writes the reduced KKT matrix's values for the weights `self.w` and refactors.
+    fn factor(&mut self) -> bool {
+        let v = &mut self.kkt_vals;
+        v.fill(0.0);
+        let reg = self.settings.static_reg;
+        for (k, &sl) in self.p_slot.iter().enumerate() {
+            v[sl] += self.p.nzval[k];
+        }
+        for &sl in &self.x_diag {
+            v[sl] += reg;
+        }
+        for &sl in &self.y_diag {
+            v[sl] -= reg;
+        }
+        for (k, &sl) in self.a_slot.iter().enumerate() {
+            if sl != usize::MAX {
+                v[sl] += self.a.nzval[k];
+            }
+        }
+        let an = &self.a.nzval;
+        for t in 0..self.w_slot.len() {
+            v[self.w_slot[t]] += self.w[self.w_row[t]] * an[self.w_ka[t]] * an[self.w_kb[t]];
+        }
+        self.ldl.update_values(&self.kkt_idx, &self.kkt_vals);
+        self.ldl.refactor().is_ok()
+    }
+
+    /// `res = rhs − K sol` for the unregularised reduced matrix
+    /// `K = [P + A_Iᵀ W A_I, A_Eᵀ; A_E, 0]`.
+    fn kkt_residual(&mut self) {
+        let (n, neq) = (self.n, self.neq);
+        let (sx, sy) = self.sol.split_at(n);
+        sym_mul(&self.p, sx, &mut self.tmp_n);
+        mul(&self.a, sx, &mut self.tmp_m);
+        for e in 0..neq {
+            self.res[n + e] = self.rhs[n + e] - self.tmp_m[e];
+        }
+        for i in 0..self.mi {
+            self.tmp_m[neq + i] *= self.w[i];
+        }
+        self.tmp_m[..neq].copy_from_slice(sy);
+        add_tmul(&self.a, &self.tmp_m, &mut self.tmp_n);
+        for i in 0..n {
+            self.res[i] = self.rhs[i] - self.tmp_n[i];
+        }
+    }
+
+    /// Solves the factored system for `self.rhs` into `self.sol`, with iterative refinement.
+    fn kkt_solve(&mut self) {
+        self.sol.copy_from_slice(&self.rhs);
+        self.ldl.solve(&mut self.sol);
+        let scale = 1.0 + norm_inf(&self.rhs);
+        for _ in 0..self.settings.refine_steps {
+            self.kkt_residual();
+            if norm_inf(&self.res) <= 1e-12 * scale {
+                break;
+            }
+            self.ldl.solve(&mut self.res);
+            for (s, r) in self.sol.iter_mut().zip(&self.res) {
+                *s += r;
+            }
+        }
+    }
+
+    /// One Newton direction for the residuals `rd`, `re`, `ri` and the complementarity
+    /// right-hand side `rc` (into `dx`, `dy`, `dz`, `ds`).
+    fn direction(&mut self) {
+        let (n, neq, mi) = (self.n, self.neq, self.mi);
+        // rhs_x = −rd − A_Iᵀ (z ri − rc) / s ; rhs_y = −re.
+        self.tmp_m[..neq].fill(0.0);
+        for i in 0..mi {
+            self.tmp_m[neq + i] = (self.zi[i] * self.ri[i] - self.rc[i]) / self.si[i];
+        }
+        self.tmp_n.fill(0.0);
+        add_tmul(&self.a, &self.tmp_m, &mut self.tmp_n);
+        for i in 0..n {
+            self.rhs[i] = -self.rd[i] - self.tmp_n[i];
+        }
+        for e in 0..neq {
+            self.rhs[n + e] = -self.re[e];
+        }
+        self.kkt_solve();
+        self.dx.copy_from_slice(&self.sol[..n]);
+        self.dy.copy_from_slice(&self.sol[n..]);
+        // dz = W (A_I dx + ri) − rc / s ; ds = −(rc + s dz) / z.
+        mul(&self.a, &self.dx, &mut self.tmp_m);
+        for i in 0..mi {
+            let dz = self.w[i] * (self.tmp_m[neq + i] + self.ri[i]) - self.rc[i] / self.si[i];
+            self.dz[i] = dz;
+            self.ds[i] = -(self.rc[i] + self.si[i] * dz) / self.zi[i];
+        }
+    }
+
+    /// Residuals at the current iterate; returns (res_primal, res_dual, gap_abs, gap_rel, pobj).
+    fn residuals(&mut self) -> (f64, f64, f64, f64, f64) {
+        let (n, neq, mi) = (self.n, self.neq, self.mi);
+        let x = &self.solution.x;
+        // rd = P x + q + A_Eᵀ y + A_Iᵀ z.
+        sym_mul(&self.p, x, &mut self.rd);
+        let xpx = dot(x, &self.rd);
+        let qx = dot(x, &self.q);
+        for i in 0..n {
+            self.rd[i] += self.q[i];
+        }
+        self.tmp_m[..neq].copy_from_slice(&self.y);
+        self.tmp_m[neq..].copy_from_slice(&self.zi);
+        let bz = dot(&self.b, &self.tmp_m);
+        let normz = norm_inf(&self.tmp_m);
+        add_tmul(&self.a, &self.tmp_m, &mut self.rd);
+        // re = A_E x − b_E, ri = A_I x + s − b_I.
+        mul(&self.a, x, &mut self.tmp_m);
+        for e in 0..neq {
+            self.re[e] = self.tmp_m[e] - self.b[e];
+        }
+        for i in 0..mi {
+            self.ri[i] = self.tmp_m[neq + i] + self.si[i] - self.b[neq + i];
+        }
+        let (normx, norms) = (norm_inf(x), norm_inf(&self.si));
+        let normb = norm_inf(&self.b);
+        let normq = norm_inf(&self.q);
+        let res_p = norm_inf(&self.re).max(norm_inf(&self.ri)) / (normb + normx + norms).max(1.0);
+        let res_d = norm_inf(&self.rd) / (normq + normx + normz).max(1.0);
+        let pobj = 0.5 * xpx + qx;
+        let dobj = -0.5 * xpx - bz;
+        let gap = (pobj - dobj).abs();
+        let gap_rel = gap / pobj.abs().min(dobj.abs()).max(1.0);
+        (res_p, res_d, gap, gap_rel, pobj)
+    }
+
+    /// Solves the problem; the result is in [`Self::solution`].
+    pub fn solve(&mut self) {
+        let t0 = Instant::now();
+        let (n, neq, mi) = (self.n, self.neq, self.mi);
+        let st = self.settings;
+        self.solution.iterations = 0;
+        // Initial point: the regularised equality-constrained least-squares problem with
+        // W = I, then s and z shifted into the interior.
+        self.w.fill(1.0);
+        if !self.factor() {
+            self.finish(SolverStatus::NumericalError, f64::NAN);
+            return;
+        }
+        self.tmp_m[..neq].fill(0.0);
+        self.tmp_m[neq..].copy_from_slice(&self.b[neq..]);
+        self.tmp_n.fill(0.0);
+        add_tmul(&self.a, &self.tmp_m, &mut self.tmp_n);
+        for i in 0..n {
+            self.rhs[i] = self.tmp_n[i] - self.q[i];
+        }
+        self.rhs[n..].copy_from_slice(&self.b[..neq]);
+        self.kkt_solve();
+        self.solution.x.copy_from_slice(&self.sol[..n]);
+        self.y.copy_from_slice(&self.sol[n..]);
+        mul(&self.a, &self.solution.x, &mut self.tmp_m);
+        for i in 0..mi {
+            self.si[i] = self.b[neq + i] - self.tmp_m[neq + i];
+            self.zi[i] = -self.si[i];
+        }
+        for v in [&mut self.si, &mut self.zi] {
+            let lo = v.iter().fold(f64::INFINITY, |a, &x| a.min(x));
+            if lo < 1.0 {
+                for x in v.iter_mut() {
+                    *x += 1.0 - lo;
+                }
+            }
+        }
+        let mut status = SolverStatus::MaxIterations;
+        let mut pobj;
+        loop {
+            let (res_p, res_d, gap, gap_rel, po) = self.residuals();
+            pobj = po;
+            if !(res_p.is_finite() && res_d.is_finite() && gap.is_finite()) {
+                status = SolverStatus::NumericalError;
+                break;
+            }
+            if (gap < st.tol_gap_abs || gap_rel < st.tol_gap_rel)
+                && res_p < st.tol_feas
+                && res_d < st.tol_feas
+            {
+                status = SolverStatus::Solved;
+                break;
+            }
+            if self.solution.iterations >= st.max_iter {
+                break;
+            }
+            if t0.elapsed().as_secs_f64() > st.time_limit {
+                status = SolverStatus::MaxTime;
+                break;
+            }
+            let mu = dot(&self.si, &self.zi) / mi.max(1) as f64;
+            for i in 0..mi {
+                self.w[i] = self.zi[i] / self.si[i];
+            }
+            if !self.factor() {
+                status = SolverStatus::NumericalError;
+                break;
+            }
+            // Predictor (affine scaling).
+            for i in 0..mi {
+                self.rc[i] = self.si[i] * self.zi[i];
+            }
+            self.direction();
+            let alpha_aff = max_step(&self.si, &self.ds).min(max_step(&self.zi, &self.dz));
+            let mut mu_aff = 0.0;
+            for i in 0..mi {
+                mu_aff +=
+                    (self.si[i] + alpha_aff * self.ds[i]) * (self.zi[i] + alpha_aff * self.dz[i]);
+            }
+            mu_aff /= mi.max(1) as f64;
+            let sigma = if mu > 0.0 {
+                (mu_aff / mu).clamp(0.0, 1.0).powi(3)
+            } else {
+                0.0
+            };
+            // Corrector: centring and the second-order term.
+            self.dsa.copy_from_slice(&self.ds);
+            self.dza.copy_from_slice(&self.dz);
+            for i in 0..mi {
+                self.rc[i] = self.si[i] * self.zi[i] + self.dsa[i] * self.dza[i] - sigma * mu;
+            }
+            self.direction();
+            let alpha =
+                (0.99 * max_step(&self.si, &self.ds).min(max_step(&self.zi, &self.dz))).min(1.0);
+            if alpha.is_nan() || alpha <= 1e-10 {
+                status = SolverStatus::NumericalError;
+                break;
+            }
+            for i in 0..n {
+                self.solution.x[i] += alpha * self.dx[i];
+            }
+            for e in 0..neq {
+                self.y[e] += alpha * self.dy[e];
+            }
+            for i in 0..mi {
+                self.si[i] += alpha * self.ds[i];
+                self.zi[i] += alpha * self.dz[i];
+            }
+            self.solution.iterations += 1;
+        }
+        self.finish(status, pobj);
+    }
+
+    fn finish(&mut self, status: SolverStatus, pobj: f64) {
+        let neq = self.neq;
+        self.solution.status = status;
+        self.solution.obj_val = pobj;
+        self.solution.z[..neq].copy_from_slice(&self.y);
+        self.solution.z[neq..].copy_from_slice(&self.zi);
+        self.solution.s[..neq].fill(0.0);
+        self.solution.s[neq..].copy_from_slice(&self.si);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
+
+    /// xorshift64*: reproducible test data without a dependency.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn int(&mut self, k: usize) -> usize {
+            ((self.next() * k as f64) as usize).min(k - 1)
+        }
+    }
+
+    /// A QP (P upper, q, A, b, neq) of the planner's shape: `n` variables, the last one
+    /// (`h`) in every equality row and many inequality rows; P diagonal on a part of the
+    /// variables with a few couplings (singular: the others are linear); equality rows with
+    /// 3–8 non-zeros, inequality rows with 1–5, feasible at a random point with about a
+    /// third of the inequalities active there; a box on every variable keeps it bounded.
+    type Qp = (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, usize);
+
+    fn random_qp(seed: u64, n: usize, neq: usize, nin: usize) -> Qp {
+        let mut r = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+        let h = n - 1;
+        let x0: Vec<f64> = (0..n).map(|_| 2.0 * r.next() - 1.0).collect();
+        let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..n {
+            if r.next() < 0.4 {
+                pi.push(i);
+                pj.push(i);
+                pv.push(0.1 + 3.0 * r.next());
+                if i + 1 < n && r.next() < 0.5 {
+                    // A coupling kept positive semidefinite: c (x_i − x_{i+1})².
+                    let c = r.next();
+                    pi.extend([i, i + 1, i]);
+                    pj.extend([i, i + 1, i + 1]);
+                    pv.extend([c, c, -c]);
+                }
+            }
+        }
+        let q: Vec<f64> = (0..n).map(|_| 4.0 * r.next() - 2.0).collect();
+        let (mut ri, mut ci, mut av, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut push_row = |cols: &[usize], r: &mut Rng, slack: Option<f64>| {
+            let row = b.len();
+            let mut ax = 0.0;
+            for &c in cols {
+                let v = 2.0 * r.next() - 1.0;
+                ri.push(row);
+                ci.push(c);
+                av.push(v);
+                ax += v * x0[c];
+            }
+            b.push(ax + slack.unwrap_or(0.0));
+        };
+        for _ in 0..neq {
+            let k = 2 + r.int(7);
+            let mut cols: Vec<usize> = (0..k).map(|_| r.int(n - 1)).collect();
+            cols.push(h);
+            cols.sort_unstable();
+            cols.dedup();
+            push_row(&cols, &mut r, None);
+        }
+        for _ in 0..nin {
+            let k = 1 + r.int(5);
+            let mut cols: Vec<usize> = (0..k).map(|_| r.int(n)).collect();
+            if k > 1 && r.next() < 0.5 {
+                cols[0] = h;
+            }
+            cols.sort_unstable();
+            cols.dedup();
+            let slack = if r.next() < 0.33 { 0.0 } else { r.next() };
+            push_row(&cols, &mut r, Some(slack));
+        }
+        for i in 0..n {
+            for sign in [1.0, -1.0] {
+                let row = b.len();
+                ri.push(row);
+                ci.push(i);
+                av.push(sign);
+                b.push(5.0 - sign * x0[i] + 5.0 * r.next() + sign * x0[i]);
+            }
+        }
+        let m = b.len();
+        let p = CscMatrix::new_from_triplets(n, n, pi, pj, pv);
+        let a = CscMatrix::new_from_triplets(m, n, ri, ci, av);
+        (p, q, a, b, neq)
+    }
+
+    fn clarabel(qp: &Qp, tol: f64) -> DefaultSolver<f64> {
+        let (p, q, a, b, neq) = qp;
+        let cones = [
+            SupportedConeT::ZeroConeT(*neq),
+            SupportedConeT::NonnegativeConeT(b.len() - neq),
+        ];
+        let settings = DefaultSettings {
+            verbose: false,
+            max_iter: 60,
+            tol_gap_abs: tol,
+            tol_gap_rel: tol,
+            tol_feas: tol / 10.0,
+            max_threads: 1,
+            presolve_enable: false,
+            iterative_refinement_enable: false,
+            ..DefaultSettings::default()
+        };
+        let mut s = DefaultSolver::new(p, q, a, b, &cones, settings).unwrap();
+        s.solve();
+        s
+    }
+
+    fn ipm(qp: &Qp, tol: f64) -> IpmSolver {
+        let (p, q, a, b, neq) = qp;
+        let settings = IpmSettings {
+            tol_gap_abs: tol,
+            tol_gap_rel: tol,
+            tol_feas: tol / 10.0,
+            max_iter: 60,
+            ..IpmSettings::default()
+        };
+        let mut s = IpmSolver::new(p, q, a, b, *neq, settings).unwrap();
+        s.solve();
+        s
+    }
+
+    /// `‖A_E x − b_E‖∞`, the largest inequality violation `max(A_I x − b_I)⁺`, and
+    /// `‖P x + q + Aᵀ z‖∞`.
+    fn residuals(qp: &Qp, x: &[f64], z: &[f64]) -> (f64, f64, f64) {
+        let (p, q, a, b, neq) = qp;
+        let mut ax = vec![0.0; b.len()];
+        mul(a, x, &mut ax);
+        let eq = (0..*neq).fold(0.0f64, |m, i| m.max((ax[i] - b[i]).abs()));
+        let ineq = (*neq..b.len()).fold(0.0f64, |m, i| m.max(ax[i] - b[i]));
+        let mut g = vec![0.0; q.len()];
+        sym_mul(p, x, &mut g);
+        for i in 0..q.len() {
+            g[i] += q[i];
+        }
+        add_tmul(a, z, &mut g);
+        (eq, ineq, norm_inf(&g))
+    }
+
+    #[test]
+    fn random_planner_shaped_qps_match_clarabel() {
+        // The planner's tolerances (gap 1e-4, feasibility 1e-5) and tight ones.
+        for &tol in &[1e-4, 1e-8] {
+            let mut iters = (0, 0);
+            let mut worst = (0.0f64, 0.0f64);
+            for seed in 0..20u64 {
+                let (n, neq) = (100 + 5 * seed as usize, 50 + 2 * seed as usize);
+                let qp = random_qp(seed, n, neq, 120 + 4 * seed as usize);
+                let c = clarabel(&qp, tol);
+                let s = ipm(&qp, tol);
+                assert_eq!(c.solution.status, SolverStatus::Solved, "seed {seed}");
+                assert_eq!(s.solution.status, SolverStatus::Solved, "seed {seed}");
+                iters.0 += c.solution.iterations;
+                iters.1 += s.solution.iterations;
+                let (jc, js) = (c.solution.obj_val, s.solution.obj_val);
+                let rel = (jc - js).abs() / (1.0 + jc.abs());
+                let jt = clarabel(&qp, 1e-10).solution.obj_val;
+                let rel_t = (js - jt).abs() / (1.0 + jt.abs());
+                worst = (worst.0.max(rel), worst.1.max(rel_t));
+                // Within the gap tolerance both stop up to about 2e-5 (relative) from the
+                // optimum, in either direction: compare with Clarabel at the same tolerance,
+                // and with the optimum (Clarabel at 1e-10).
+                let (lim, lim_t) = if tol > 1e-6 {
+                    (1e-4, 5e-5)
+                } else {
+                    (1e-7, 1e-7)
+                };
+                assert!(
+                    rel <= lim && rel_t <= lim_t,
+                    "seed {seed} tol {tol}: {js} vs clarabel {jc} ({rel:.1e}), optimum {jt}"
+                );
+                let (eq, ineq, dual) = residuals(&qp, &s.solution.x, &s.solution.z);
+                let scale = 1.0 + norm_inf(&qp.3) + norm_inf(&s.solution.x);
+                let feas = tol / 10.0 * scale;
+                assert!(
+                    eq <= feas && ineq <= feas,
+                    "seed {seed}: {eq:.1e} {ineq:.1e}"
+                );
+                assert!(
+                    dual <= tol / 10.0 * (1.0 + norm_inf(&qp.1) + norm_inf(&s.solution.z) + scale),
+                    "seed {seed}: dual {dual:.1e}"
+                );
+            }
+            println!(
+                "tol {tol:.0e}: interior-point iterations over 20 QPs: clarabel {} ipm {}; \
+                 largest relative objective difference to clarabel {:.1e}, to the optimum {:.1e}",
+                iters.0, iters.1, worst.0, worst.1
+            );
+        }
+    }
+
+    #[test]
+    fn duals_have_clarabels_sign_convention() {
+        // Random problems: both satisfy P x + q + Aᵀ z = 0 with z ≥ 0 on the inequality rows
+        // (their duals need not be unique).
+        let qp = random_qp(7, 40, 10, 60);
+        let c = clarabel(&qp, 1e-9);
+        let s = ipm(&qp, 1e-9);
+        assert_eq!(s.solution.status, SolverStatus::Solved);
+        for sol in [
+            (&c.solution.x, &c.solution.z),
+            (&s.solution.x, &s.solution.z),
+        ] {
+            let (_, _, dual) = residuals(&qp, sol.0, sol.1);
+            assert!(dual < 1e-6, "{dual:.1e}");
+            assert!(sol.1[qp.4..].iter().all(|&z| z >= -1e-9));
+        }
+        // A small problem with unique duals: minimise Σ (i+1) x_i² / 2 − (i+1) x_i subject to
+        // x_0 + 2 x_5 = 0.3, x_i ≤ 0.5, x_1 + x_2 ≤ 0.6: the same duals row by row.
+        let n = 6;
+        let p = CscMatrix::new_from_triplets(
+            n,
+            n,
+            (0..n).collect(),
+            (0..n).collect(),
+            (0..n).map(|i| (i + 1) as f64).collect(),
+        );
+        let q: Vec<f64> = (0..n).map(|i| -((i + 1) as f64)).collect();
+        let (mut ri, mut ci, mut av) = (vec![0, 0], vec![0, 5], vec![1.0, 2.0]);
+        let mut b = vec![0.3];
+        for i in 0..n {
+            ri.push(1 + i);
+            ci.push(i);
+            av.push(1.0);
+            b.push(0.5);
+        }
+        ri.extend([n + 1, n + 1]);
+        ci.extend([1, 2]);
+        av.extend([1.0, 1.0]);
+        b.push(0.6);
+        let a = CscMatrix::new_from_triplets(b.len(), n, ri, ci, av);
+        let small = (p, q, a, b, 1);
+        let c = clarabel(&small, 1e-10);
+        let s = ipm(&small, 1e-10);
+        let mut active = 0;
+        for (i, (zc, zs)) in c.solution.z.iter().zip(&s.solution.z).enumerate() {
+            assert!(
+                (zc - zs).abs() <= 1e-6 * (1.0 + zc.abs()),
+                "row {i}: {zs} vs {zc}"
+            );
+            if *zc > 1e-3 {
+                active += 1;
+            }
+        }
+        assert!(
+            c.solution.z[0].abs() > 1e-3 && active >= 3,
+            "{:?}",
+            c.solution.z
+        );
+    }
+
+    #[test]
+    fn an_updated_solver_solves_as_one_built_fresh() {
+        let first = random_qp(3, 60, 20, 80);
+        // Same pattern, other values: scale and shift every value of the first problem.
+        let (p, q, a, b, neq) = first.clone();
+        let mut second = (p.clone(), q.clone(), a.clone(), b.clone(), neq);
+        second.0.nzval.iter_mut().for_each(|v| *v *= 1.3);
+        second.1.iter_mut().for_each(|v| *v = 0.7 * *v - 0.2);
+        second.2.nzval.iter_mut().for_each(|v| *v *= 0.9);
+        second.3.iter_mut().for_each(|v| *v += 0.3);
+        let mut updated = ipm(&first, 1e-6);
+        let j1 = updated.solution.obj_val;
+        updated
+            .update_data(&second.0.nzval, &second.1, &second.2.nzval, &second.3)
+            .unwrap();
+        updated.solve();
+        let fresh = ipm(&second, 1e-6);
+        assert_eq!(updated.solution.status, SolverStatus::Solved);
+        assert_eq!(fresh.solution.status, SolverStatus::Solved);
+        // Nothing depends on the first values: the same iterates to the bit.
+        assert_eq!(updated.solution.x, fresh.solution.x);
+        assert_eq!(updated.solution.z, fresh.solution.z);
+        assert_eq!(updated.solution.obj_val, fresh.solution.obj_val);
+        assert!((j1 - fresh.solution.obj_val).abs() > 1e-3);
+        let c = clarabel(&second, 1e-6);
+        let jc = c.solution.obj_val;
+        assert!((jc - fresh.solution.obj_val).abs() <= 1e-5 * (1.0 + jc.abs()));
+    }
+}
