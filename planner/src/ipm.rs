@@ -54,7 +54,7 @@ impl Default for IpmSettings {
             max_iter: 200,
             time_limit: f64::INFINITY,
             static_reg: 1e-8,
-            refine_steps: 2,
+            refine_steps: 0,
         }
     }
 }
@@ -92,7 +92,12 @@ pub struct IpmSolver {
     mi: usize,
     p: CscMatrix<f64>,
     q: Vec<f64>,
-    a: CscMatrix<f64>,
+    /// The equality rows `A_E` (`neq × n`) and the inequality rows `A_I` (`mi × n`).
+    ae: CscMatrix<f64>,
+    ai: CscMatrix<f64>,
+    /// Where each non-zero of the caller's `A` (CSC order) went: `k < nnz(A_E)`: `ae.nzval[k]`,
+    /// else `ai.nzval[k − nnz(A_E)]`.
+    a_dest: Vec<usize>,
     b: Vec<f64>,
     /// Settings of the next solve.
     pub settings: IpmSettings,
@@ -100,20 +105,27 @@ pub struct IpmSolver {
     pub solution: IpmSolution,
     // Reduced KKT matrix: values in the CSC order of its upper triangle.
     kkt_vals: Vec<f64>,
+    /// Its values without the `A_Iᵀ W A_I` term (set at the start of each solve).
+    kkt_base: Vec<f64>,
     kkt_idx: Vec<usize>,
     p_slot: Vec<usize>,
-    /// KKT slot of each non-zero of A in an equality row (`usize::MAX` for inequality rows).
-    a_slot: Vec<usize>,
+    /// KKT slot of each non-zero of `A_E`.
+    ae_slot: Vec<usize>,
     x_diag: Vec<usize>,
     y_diag: Vec<usize>,
-    // Contributions W_r a[ka] a[kb] of inequality row r to KKT slot `w_slot`.
+    // Contributions `W_r a_ri a_rj` of the pairs of inequality row r's non-zeros: pairs
+    // `w_rowptr[r]..w_rowptr[r + 1]`, each with its KKT slot, its two non-zeros of `A_I` and
+    // their product (set at the start of each solve).
+    w_rowptr: Vec<usize>,
     w_slot: Vec<usize>,
-    w_row: Vec<usize>,
     w_ka: Vec<usize>,
     w_kb: Vec<usize>,
+    w_prod: Vec<f64>,
     ldl: QDLDLFactorisation<f64>,
     // Workspace.
     w: Vec<f64>,
+    inv_s: Vec<f64>,
+    inv_z: Vec<f64>,
     y: Vec<f64>,
     zi: Vec<f64>,
     si: Vec<f64>,
@@ -122,7 +134,6 @@ pub struct IpmSolver {
     ri: Vec<f64>,
     rc: Vec<f64>,
     dx: Vec<f64>,
-    dy: Vec<f64>,
     dz: Vec<f64>,
     ds: Vec<f64>,
     dza: Vec<f64>,
@@ -131,24 +142,30 @@ pub struct IpmSolver {
     sol: Vec<f64>,
     res: Vec<f64>,
     tmp_n: Vec<f64>,
-    tmp_m: Vec<f64>,
+    tmp_e: Vec<f64>,
+    tmp_i: Vec<f64>,
 }
 
 /// `out = P x` for the upper triangle `P` (symmetric product).
 fn sym_mul(p: &CscMatrix<f64>, x: &[f64], out: &mut [f64]) {
     out.fill(0.0);
     for j in 0..p.n {
+        let xj = x[j];
+        let mut acc = 0.0;
         for k in p.colptr[j]..p.colptr[j + 1] {
             let (i, v) = (p.rowval[k], p.nzval[k]);
-            out[i] += v * x[j];
             if i != j {
-                out[j] += v * x[i];
+                out[i] += v * xj;
+                acc += v * x[i];
+            } else {
+                acc += v * xj;
             }
         }
+        out[j] += acc;
     }
 }
 
-/// `out = A x` (all rows).
+/// `out = A x`.
 fn mul(a: &CscMatrix<f64>, x: &[f64], out: &mut [f64]) {
     out.fill(0.0);
     for j in 0..a.n {
@@ -159,7 +176,7 @@ fn mul(a: &CscMatrix<f64>, x: &[f64], out: &mut [f64]) {
     }
 }
 
-/// `out += Aᵀ y` (all rows).
+/// `out += Aᵀ y`.
 fn add_tmul(a: &CscMatrix<f64>, y: &[f64], out: &mut [f64]) {
     for j in 0..a.n {
         let mut acc = 0.0;
@@ -189,6 +206,44 @@ fn max_step(v: &[f64], dv: &[f64]) -> f64 {
     a
 }
 
+/// Clarabel's shift into the interior of the non-negative orthant: to a margin of
+/// `max(1, 0.1 Σ v⁺ / len)` when the smallest element is below it.
+fn shift_to_interior(v: &mut [f64]) {
+    if v.is_empty() {
+        return;
+    }
+    let lo = v.iter().fold(f64::INFINITY, |a, &x| a.min(x));
+    let pos: f64 = v.iter().map(|x| x.max(0.0)).sum();
+    let target = (0.1 * pos / v.len() as f64).max(1.0);
+    if lo < target {
+        for x in v.iter_mut() {
+            *x += target - lo;
+        }
+    }
+}
+
+/// The rows `rows` of the CSC matrix `a`, renumbered from 0, and for each of `a`'s non-zeros
+/// in them its index among the result's.
+fn row_block(
+    a: &CscMatrix<f64>,
+    rows: std::ops::Range<usize>,
+) -> (CscMatrix<f64>, Vec<(usize, usize)>) {
+    let mut colptr = vec![0usize; a.n + 1];
+    let (mut rowval, mut nzval, mut map) = (Vec::new(), Vec::new(), Vec::new());
+    for j in 0..a.n {
+        for k in a.colptr[j]..a.colptr[j + 1] {
+            let r = a.rowval[k];
+            if rows.contains(&r) {
+                map.push((k, rowval.len()));
+                rowval.push(r - rows.start);
+                nzval.push(a.nzval[k]);
+            }
+        }
+        colptr[j + 1] = rowval.len();
+    }
+    (CscMatrix::new(rows.len(), a.n, colptr, rowval, nzval), map)
+}
+
 impl IpmSolver {
     /// Builds the solver: `P` upper triangular `n × n`, `A` `m × n` with its first `neq` rows
     /// equalities and the others inequalities, `q` of length `n`, `b` of length `m`.
@@ -202,19 +257,25 @@ impl IpmSolver {
     ) -> Result<Self, IpmError> {
         let n = q.len();
         let m = b.len();
-        if p.m != n || p.n != n || a.n != n || a.m != m || neq > m {
+        if p.m != n || p.n != n || a.n != n || a.m != m || neq > m || p.colptr.len() != n + 1 {
             return Err(IpmError::Dimension);
         }
         let mi = m - neq;
         let dim = n + neq;
-        // Inequality rows as lists of A's non-zero indices.
-        let mut rows: Vec<Vec<usize>> = vec![Vec::new(); mi];
+        let (ae, map_e) = row_block(a, 0..neq);
+        let (ai, map_i) = row_block(a, neq..m);
+        let mut a_dest = vec![0usize; a.nzval.len()];
+        for &(k, d) in &map_e {
+            a_dest[k] = d;
+        }
+        for &(k, d) in &map_i {
+            a_dest[k] = ae.nzval.len() + d;
+        }
+        // Inequality rows as lists of A_I's non-zero indices (with their columns).
+        let mut rows: Vec<Vec<(usize, usize)>> = vec![Vec::new(); mi];
         for j in 0..n {
-            for k in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[k];
-                if r >= neq {
-                    rows[r - neq].push(k);
-                }
+            for k in ai.colptr[j]..ai.colptr[j + 1] {
+                rows[ai.rowval[k]].push((k, j));
             }
         }
         // Upper-triangle pattern (col, row) of the reduced KKT matrix.
@@ -229,21 +290,14 @@ impl IpmSolver {
             pat.push((i, i));
         }
         for j in 0..n {
-            for k in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[k];
-                if r < neq {
-                    pat.push((n + r, j));
-                }
+            for k in ae.colptr[j]..ae.colptr[j + 1] {
+                pat.push((n + ae.rowval[k], j));
             }
         }
-        let colof = |k: usize| a.colptr.partition_point(|&c| c <= k) - 1;
-        let mut pairs: Vec<(usize, usize, usize)> = Vec::new(); // (row, ka, kb)
-        for (r, ks) in rows.iter().enumerate() {
-            for (ia, &ka) in ks.iter().enumerate() {
-                for &kb in &ks[ia..] {
-                    let (ca, cb) = (colof(ka), colof(kb));
+        for ks in &rows {
+            for (ia, &(_, ca)) in ks.iter().enumerate() {
+                for &(_, cb) in &ks[ia..] {
                     pat.push((ca.max(cb), ca.min(cb)));
-                    pairs.push((r, ka, kb));
                 }
             }
         }
@@ -269,25 +323,25 @@ impl IpmSolver {
                 p_slot.push(slot(i.min(j), i.max(j)));
             }
         }
-        let mut a_slot = vec![usize::MAX; a.nzval.len()];
+        let mut ae_slot = Vec::with_capacity(ae.nzval.len());
         for j in 0..n {
-            for k in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[k];
-                if r < neq {
-                    a_slot[k] = slot(j, n + r);
-                }
+            for k in ae.colptr[j]..ae.colptr[j + 1] {
+                ae_slot.push(slot(j, n + ae.rowval[k]));
             }
         }
         let x_diag: Vec<usize> = (0..n).map(|i| slot(i, i)).collect();
         let y_diag: Vec<usize> = (n..dim).map(|i| slot(i, i)).collect();
-        let (mut w_slot, mut w_row, mut w_ka, mut w_kb) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for &(r, ka, kb) in &pairs {
-            let (ca, cb) = (colof(ka), colof(kb));
-            w_slot.push(slot(ca.min(cb), ca.max(cb)));
-            w_row.push(r);
-            w_ka.push(ka);
-            w_kb.push(kb);
+        let (mut w_rowptr, mut w_slot, mut w_ka, mut w_kb) =
+            (vec![0usize], Vec::new(), Vec::new(), Vec::new());
+        for ks in &rows {
+            for (ia, &(ka, ca)) in ks.iter().enumerate() {
+                for &(kb, cb) in &ks[ia..] {
+                    w_slot.push(slot(ca.min(cb), ca.max(cb)));
+                    w_ka.push(ka);
+                    w_kb.push(kb);
+                }
+            }
+            w_rowptr.push(w_slot.len());
         }
         // Symbolic factorisation (and AMD ordering) on the pattern with unit values.
         let mut init = vec![0.0; nnz];
@@ -313,13 +367,16 @@ impl IpmSolver {
             }),
         )
         .map_err(|_| IpmError::Factorisation)?;
+        let npairs = w_slot.len();
         Ok(Self {
             n,
             neq,
             mi,
             p: p.clone(),
             q: q.to_vec(),
-            a: a.clone(),
+            ae,
+            ai,
+            a_dest,
             b: b.to_vec(),
             settings,
             solution: IpmSolution {
@@ -331,17 +388,21 @@ impl IpmSolver {
                 obj_val: f64::NAN,
             },
             kkt_vals: vec![0.0; nnz],
+            kkt_base: vec![0.0; nnz],
             kkt_idx: (0..nnz).collect(),
             p_slot,
-            a_slot,
+            ae_slot,
             x_diag,
             y_diag,
+            w_rowptr,
             w_slot,
-            w_row,
             w_ka,
             w_kb,
+            w_prod: vec![0.0; npairs],
             ldl,
             w: vec![0.0; mi],
+            inv_s: vec![0.0; mi],
+            inv_z: vec![0.0; mi],
             y: vec![0.0; neq],
             zi: vec![0.0; mi],
             si: vec![0.0; mi],
@@ -350,7 +411,6 @@ impl IpmSolver {
             ri: vec![0.0; mi],
             rc: vec![0.0; mi],
             dx: vec![0.0; n],
-            dy: vec![0.0; neq],
             dz: vec![0.0; mi],
             ds: vec![0.0; mi],
             dza: vec![0.0; mi],
@@ -359,7 +419,8 @@ impl IpmSolver {
             sol: vec![0.0; dim],
             res: vec![0.0; dim],
             tmp_n: vec![0.0; n],
-            tmp_m: vec![0.0; m],
+            tmp_e: vec![0.0; neq],
+            tmp_i: vec![0.0; mi],
         })
     }
 
@@ -373,22 +434,30 @@ impl IpmSolver {
         b: &[f64],
     ) -> Result<(), IpmError> {
         if p_values.len() != self.p.nzval.len()
-            || a_values.len() != self.a.nzval.len()
+            || a_values.len() != self.a_dest.len()
             || q.len() != self.q.len()
             || b.len() != self.b.len()
         {
             return Err(IpmError::Dimension);
         }
         self.p.nzval.copy_from_slice(p_values);
-        self.a.nzval.copy_from_slice(a_values);
+        let ne = self.ae.nzval.len();
+        for (&d, &v) in self.a_dest.iter().zip(a_values) {
+            if d < ne {
+                self.ae.nzval[d] = v;
+            } else {
+                self.ai.nzval[d - ne] = v;
+            }
+        }
         self.q.copy_from_slice(q);
         self.b.copy_from_slice(b);
         Ok(())
     }
 
-    /// Writes the reduced KKT matrix's values for the weights `self.w` and refactors.
-    fn factor(&mut self) -> bool {
-        let v = &mut self.kkt_vals;
+    /// The KKT values that do not depend on the iterate, and the products of the inequality
+    /// rows' pairs of coefficients.
+    fn prepare(&mut self) {
+        let v = &mut self.kkt_base;
         v.fill(0.0);
         let reg = self.settings.static_reg;
         for (k, &sl) in self.p_slot.iter().enumerate() {
@@ -400,14 +469,24 @@ impl IpmSolver {
         for &sl in &self.y_diag {
             v[sl] -= reg;
         }
-        for (k, &sl) in self.a_slot.iter().enumerate() {
-            if sl != usize::MAX {
-                v[sl] += self.a.nzval[k];
-            }
+        for (k, &sl) in self.ae_slot.iter().enumerate() {
+            v[sl] += self.ae.nzval[k];
         }
-        let an = &self.a.nzval;
-        for t in 0..self.w_slot.len() {
-            v[self.w_slot[t]] += self.w[self.w_row[t]] * an[self.w_ka[t]] * an[self.w_kb[t]];
+        let an = &self.ai.nzval;
+        for t in 0..self.w_prod.len() {
+            self.w_prod[t] = an[self.w_ka[t]] * an[self.w_kb[t]];
+        }
+    }
+
+    /// Writes the reduced KKT matrix's values for the weights `self.w` and refactors.
+    fn factor(&mut self) -> bool {
+        let v = &mut self.kkt_vals;
+        v.copy_from_slice(&self.kkt_base);
+        for r in 0..self.mi {
+            let wr = self.w[r];
+            for t in self.w_rowptr[r]..self.w_rowptr[r + 1] {
+                v[self.w_slot[t]] += wr * self.w_prod[t];
+            }
         }
         self.ldl.update_values(&self.kkt_idx, &self.kkt_vals);
         self.ldl.refactor().is_ok()
@@ -416,20 +495,21 @@ impl IpmSolver {
     /// `res = rhs − K sol` for the unregularised reduced matrix
     /// `K = [P + A_Iᵀ W A_I, A_Eᵀ; A_E, 0]`.
     fn kkt_residual(&mut self) {
-        let (n, neq) = (self.n, self.neq);
+        let n = self.n;
         let (sx, sy) = self.sol.split_at(n);
         sym_mul(&self.p, sx, &mut self.tmp_n);
-        mul(&self.a, sx, &mut self.tmp_m);
-        for e in 0..neq {
-            self.res[n + e] = self.rhs[n + e] - self.tmp_m[e];
+        add_tmul(&self.ae, sy, &mut self.tmp_n);
+        mul(&self.ai, sx, &mut self.tmp_i);
+        for (t, w) in self.tmp_i.iter_mut().zip(&self.w) {
+            *t *= w;
         }
-        for i in 0..self.mi {
-            self.tmp_m[neq + i] *= self.w[i];
-        }
-        self.tmp_m[..neq].copy_from_slice(sy);
-        add_tmul(&self.a, &self.tmp_m, &mut self.tmp_n);
+        add_tmul(&self.ai, &self.tmp_i, &mut self.tmp_n);
+        mul(&self.ae, sx, &mut self.tmp_e);
         for i in 0..n {
             self.res[i] = self.rhs[i] - self.tmp_n[i];
+        }
+        for e in 0..self.neq {
+            self.res[n + e] = self.rhs[n + e] - self.tmp_e[e];
         }
     }
 
@@ -437,6 +517,9 @@ impl IpmSolver {
     fn kkt_solve(&mut self) {
         self.sol.copy_from_slice(&self.rhs);
         self.ldl.solve(&mut self.sol);
+        if self.settings.refine_steps == 0 {
+            return;
+        }
         let scale = 1.0 + norm_inf(&self.rhs);
         for _ in 0..self.settings.refine_steps {
             self.kkt_residual();
@@ -451,31 +534,37 @@ impl IpmSolver {
     }
 
     /// One Newton direction for the residuals `rd`, `re`, `ri` and the complementarity
-    /// right-hand side `rc` (into `dx`, `dy`, `dz`, `ds`).
+    /// right-hand side `rc` (into `dx`, `sol[n..]` (dy), `dz`, `ds`).
     fn direction(&mut self) {
         let (n, neq, mi) = (self.n, self.neq, self.mi);
         // rhs_x = −rd − A_Iᵀ (z ri − rc) / s ; rhs_y = −re.
-        self.tmp_m[..neq].fill(0.0);
         for i in 0..mi {
-            self.tmp_m[neq + i] = (self.zi[i] * self.ri[i] - self.rc[i]) / self.si[i];
+            self.tmp_i[i] = (self.zi[i] * self.ri[i] - self.rc[i]) * self.inv_s[i];
         }
-        self.tmp_n.fill(0.0);
-        add_tmul(&self.a, &self.tmp_m, &mut self.tmp_n);
         for i in 0..n {
-            self.rhs[i] = -self.rd[i] - self.tmp_n[i];
+            self.rhs[i] = -self.rd[i];
+        }
+        {
+            let (rx, _) = self.rhs.split_at_mut(n);
+            for j in 0..n {
+                let mut acc = 0.0;
+                for k in self.ai.colptr[j]..self.ai.colptr[j + 1] {
+                    acc += self.ai.nzval[k] * self.tmp_i[self.ai.rowval[k]];
+                }
+                rx[j] -= acc;
+            }
         }
         for e in 0..neq {
             self.rhs[n + e] = -self.re[e];
         }
         self.kkt_solve();
         self.dx.copy_from_slice(&self.sol[..n]);
-        self.dy.copy_from_slice(&self.sol[n..]);
         // dz = W (A_I dx + ri) − rc / s ; ds = −(rc + s dz) / z.
-        mul(&self.a, &self.dx, &mut self.tmp_m);
+        mul(&self.ai, &self.dx, &mut self.tmp_i);
         for i in 0..mi {
-            let dz = self.w[i] * (self.tmp_m[neq + i] + self.ri[i]) - self.rc[i] / self.si[i];
+            let dz = self.w[i] * (self.tmp_i[i] + self.ri[i]) - self.rc[i] * self.inv_s[i];
             self.dz[i] = dz;
-            self.ds[i] = -(self.rc[i] + self.si[i] * dz) / self.zi[i];
+            self.ds[i] = -(self.rc[i] + self.si[i] * dz) * self.inv_z[i];
         }
     }
 
@@ -490,18 +579,18 @@ impl IpmSolver {
         for i in 0..n {
             self.rd[i] += self.q[i];
         }
-        self.tmp_m[..neq].copy_from_slice(&self.y);
-        self.tmp_m[neq..].copy_from_slice(&self.zi);
-        let bz = dot(&self.b, &self.tmp_m);
-        let normz = norm_inf(&self.tmp_m);
-        add_tmul(&self.a, &self.tmp_m, &mut self.rd);
+        add_tmul(&self.ae, &self.y, &mut self.rd);
+        add_tmul(&self.ai, &self.zi, &mut self.rd);
+        let bz = dot(&self.b[..neq], &self.y) + dot(&self.b[neq..], &self.zi);
+        let normz = norm_inf(&self.y).max(norm_inf(&self.zi));
         // re = A_E x − b_E, ri = A_I x + s − b_I.
-        mul(&self.a, x, &mut self.tmp_m);
+        mul(&self.ae, x, &mut self.re);
         for e in 0..neq {
-            self.re[e] = self.tmp_m[e] - self.b[e];
+            self.re[e] -= self.b[e];
         }
+        mul(&self.ai, x, &mut self.ri);
         for i in 0..mi {
-            self.ri[i] = self.tmp_m[neq + i] + self.si[i] - self.b[neq + i];
+            self.ri[i] += self.si[i] - self.b[neq + i];
         }
         let (normx, norms) = (norm_inf(x), norm_inf(&self.si));
         let normb = norm_inf(&self.b);
@@ -521,6 +610,7 @@ impl IpmSolver {
         let (n, neq, mi) = (self.n, self.neq, self.mi);
         let st = self.settings;
         self.solution.iterations = 0;
+        self.prepare();
         // Initial point: the regularised equality-constrained least-squares problem with
         // W = I, then s and z shifted into the interior.
         self.w.fill(1.0);
@@ -528,10 +618,8 @@ impl IpmSolver {
             self.finish(SolverStatus::NumericalError, f64::NAN);
             return;
         }
-        self.tmp_m[..neq].fill(0.0);
-        self.tmp_m[neq..].copy_from_slice(&self.b[neq..]);
         self.tmp_n.fill(0.0);
-        add_tmul(&self.a, &self.tmp_m, &mut self.tmp_n);
+        add_tmul(&self.ai, &self.b[neq..], &mut self.tmp_n);
         for i in 0..n {
             self.rhs[i] = self.tmp_n[i] - self.q[i];
         }
@@ -539,19 +627,13 @@ impl IpmSolver {
         self.kkt_solve();
         self.solution.x.copy_from_slice(&self.sol[..n]);
         self.y.copy_from_slice(&self.sol[n..]);
-        mul(&self.a, &self.solution.x, &mut self.tmp_m);
+        mul(&self.ai, &self.solution.x, &mut self.tmp_i);
         for i in 0..mi {
-            self.si[i] = self.b[neq + i] - self.tmp_m[neq + i];
+            self.si[i] = self.b[neq + i] - self.tmp_i[i];
             self.zi[i] = -self.si[i];
         }
-        for v in [&mut self.si, &mut self.zi] {
-            let lo = v.iter().fold(f64::INFINITY, |a, &x| a.min(x));
-            if lo < 1.0 {
-                for x in v.iter_mut() {
-                    *x += 1.0 - lo;
-                }
-            }
-        }
+        shift_to_interior(&mut self.si);
+        shift_to_interior(&mut self.zi);
         let mut status = SolverStatus::MaxIterations;
         let mut pobj;
         loop {
@@ -577,7 +659,9 @@ impl IpmSolver {
             }
             let mu = dot(&self.si, &self.zi) / mi.max(1) as f64;
             for i in 0..mi {
-                self.w[i] = self.zi[i] / self.si[i];
+                self.inv_s[i] = 1.0 / self.si[i];
+                self.inv_z[i] = 1.0 / self.zi[i];
+                self.w[i] = self.zi[i] * self.inv_s[i];
             }
             if !self.factor() {
                 status = SolverStatus::NumericalError;
@@ -617,7 +701,7 @@ impl IpmSolver {
                 self.solution.x[i] += alpha * self.dx[i];
             }
             for e in 0..neq {
-                self.y[e] += alpha * self.dy[e];
+                self.y[e] += alpha * self.sol[n + e];
             }
             for i in 0..mi {
                 self.si[i] += alpha * self.ds[i];
