@@ -99,6 +99,8 @@ pub struct IpmSolver {
     /// else `ai.nzval[k − nnz(A_E)]`.
     a_dest: Vec<usize>,
     b: Vec<f64>,
+    /// `‖b‖∞`, `‖q‖∞` (set at the start of each solve).
+    norm_bq: (f64, f64),
     /// Settings of the next solve.
     pub settings: IpmSettings,
     /// Result of the last solve.
@@ -378,6 +380,7 @@ impl IpmSolver {
             ai,
             a_dest,
             b: b.to_vec(),
+            norm_bq: (0.0, 0.0),
             settings,
             solution: IpmSolution {
                 x: vec![0.0; n],
@@ -593,8 +596,7 @@ impl IpmSolver {
             self.ri[i] += self.si[i] - self.b[neq + i];
         }
         let (normx, norms) = (norm_inf(x), norm_inf(&self.si));
-        let normb = norm_inf(&self.b);
-        let normq = norm_inf(&self.q);
+        let (normb, normq) = self.norm_bq;
         let res_p = norm_inf(&self.re).max(norm_inf(&self.ri)) / (normb + normx + norms).max(1.0);
         let res_d = norm_inf(&self.rd) / (normq + normx + normz).max(1.0);
         let pobj = 0.5 * xpx + qx;
@@ -611,6 +613,7 @@ impl IpmSolver {
         let st = self.settings;
         self.solution.iterations = 0;
         self.prepare();
+        self.norm_bq = (norm_inf(&self.b), norm_inf(&self.q));
         // Initial point: the regularised equality-constrained least-squares problem with
         // W = I, then s and z shifted into the interior.
         self.w.fill(1.0);

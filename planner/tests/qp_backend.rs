@@ -1,7 +1,8 @@
 //! The SCP's QP backends (`scp::QpBackend`: Clarabel, the reduced-KKT interior-point solver of
 //! `planner::ipm`) on the planner's real subproblems: the six scenarios planned with each.
 //! `qp_backend_timing` (ignored; `cargo test --release -p planner --test qp_backend --
-//! --ignored --nocapture`) times 30 plans per scenario and backend.
+//! --ignored --nocapture`) times 30 plans per scenario and backend (`QP_TIMING=ipm` or
+//! `=clarabel`: one backend only).
 
 use ipc_types::msg::{MapObstacle, PathMsg, PathStatus, Pose};
 use planner::scp::QpBackend;
@@ -117,13 +118,20 @@ fn qp_backend_timing() {
     for name in SCENARIOS {
         let c = case(name);
         for backend in [QpBackend::Clarabel, QpBackend::Ipm] {
+            // QP_TIMING=ipm or =clarabel times one backend only (for a profiler).
+            if std::env::var("QP_TIMING").is_ok_and(|v| v != format!("{backend:?}").to_lowercase())
+            {
+                continue;
+            }
             let mut planner = None;
-            let (mut plan_ms, mut sub_us, mut it_us) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut plan_ms, mut qp_ms) = (Vec::new(), Vec::new());
+            let (mut sub_us, mut it_us) = (Vec::new(), Vec::new());
             let mut last = None;
             for _ in 0..RUNS {
                 let r = plan(&c, backend, &mut planner);
                 let qp = r.qp_time.as_secs_f64() * 1e6;
                 plan_ms.push(r.solve_time.as_secs_f64() * 1e3);
+                qp_ms.push(qp * 1e-3);
                 sub_us.push(qp / r.iterations.max(1) as f64);
                 it_us.push(qp / r.qp_iterations.max(1) as f64);
                 last = Some(r);
@@ -132,7 +140,7 @@ fn qp_backend_timing() {
             println!(
                 "{name:15} {backend:?}: plan {:.2} ms, qp {:.2} ms, per subproblem {:.0} us, per interior-point iteration {:.1} us (medians of {RUNS}); J {:.4} scp {} qp iterations {} status {:?}",
                 median(&mut plan_ms),
-                r.qp_time.as_secs_f64() * 1e3,
+                median(&mut qp_ms),
                 median(&mut sub_us),
                 median(&mut it_us),
                 r.objective,
