@@ -138,8 +138,6 @@ pub struct IpmSolver {
     dx: Vec<f64>,
     dz: Vec<f64>,
     ds: Vec<f64>,
-    dza: Vec<f64>,
-    dsa: Vec<f64>,
     rhs: Vec<f64>,
     sol: Vec<f64>,
     res: Vec<f64>,
@@ -170,22 +168,21 @@ fn sym_mul(p: &CscMatrix<f64>, x: &[f64], out: &mut [f64]) {
 /// `out = A x`.
 fn mul(a: &CscMatrix<f64>, x: &[f64], out: &mut [f64]) {
     out.fill(0.0);
-    for j in 0..a.n {
-        let xj = x[j];
-        for k in a.colptr[j]..a.colptr[j + 1] {
-            out[a.rowval[k]] += a.nzval[k] * xj;
+    for (w, &xj) in a.colptr.windows(2).zip(x) {
+        for (&r, &v) in a.rowval[w[0]..w[1]].iter().zip(&a.nzval[w[0]..w[1]]) {
+            out[r] += v * xj;
         }
     }
 }
 
 /// `out += Aᵀ y`.
 fn add_tmul(a: &CscMatrix<f64>, y: &[f64], out: &mut [f64]) {
-    for j in 0..a.n {
+    for (w, o) in a.colptr.windows(2).zip(out.iter_mut()) {
         let mut acc = 0.0;
-        for k in a.colptr[j]..a.colptr[j + 1] {
-            acc += a.nzval[k] * y[a.rowval[k]];
+        for (&r, &v) in a.rowval[w[0]..w[1]].iter().zip(&a.nzval[w[0]..w[1]]) {
+            acc += v * y[r];
         }
-        out[j] += acc;
+        *o += acc;
     }
 }
 
@@ -416,8 +413,6 @@ impl IpmSolver {
             dx: vec![0.0; n],
             dz: vec![0.0; mi],
             ds: vec![0.0; mi],
-            dza: vec![0.0; mi],
-            dsa: vec![0.0; mi],
             rhs: vec![0.0; dim],
             sol: vec![0.0; dim],
             res: vec![0.0; dim],
@@ -539,35 +534,45 @@ impl IpmSolver {
     /// One Newton direction for the residuals `rd`, `re`, `ri` and the complementarity
     /// right-hand side `rc` (into `dx`, `sol[n..]` (dy), `dz`, `ds`).
     fn direction(&mut self) {
-        let (n, neq, mi) = (self.n, self.neq, self.mi);
+        let n = self.n;
         // rhs_x = −rd − A_Iᵀ (z ri − rc) / s ; rhs_y = −re.
-        for i in 0..mi {
-            self.tmp_i[i] = (self.zi[i] * self.ri[i] - self.rc[i]) * self.inv_s[i];
-        }
-        for i in 0..n {
-            self.rhs[i] = -self.rd[i];
-        }
+        for ((t, &z), ((&r, &c), &is)) in self
+            .tmp_i
+            .iter_mut()
+            .zip(&self.zi)
+            .zip(self.ri.iter().zip(&self.rc).zip(&self.inv_s))
         {
-            let (rx, _) = self.rhs.split_at_mut(n);
-            for j in 0..n {
-                let mut acc = 0.0;
-                for k in self.ai.colptr[j]..self.ai.colptr[j + 1] {
-                    acc += self.ai.nzval[k] * self.tmp_i[self.ai.rowval[k]];
-                }
-                rx[j] -= acc;
-            }
+            *t = (z * r - c) * is;
         }
-        for e in 0..neq {
-            self.rhs[n + e] = -self.re[e];
+        let (rx, ry) = self.rhs.split_at_mut(n);
+        let ai = &self.ai;
+        for (j, (o, &d)) in rx.iter_mut().zip(&self.rd).enumerate() {
+            let (a, b) = (ai.colptr[j], ai.colptr[j + 1]);
+            let mut acc = 0.0;
+            for (&r, &v) in ai.rowval[a..b].iter().zip(&ai.nzval[a..b]) {
+                acc += v * self.tmp_i[r];
+            }
+            *o = -d - acc;
+        }
+        for (o, &r) in ry.iter_mut().zip(&self.re) {
+            *o = -r;
         }
         self.kkt_solve();
         self.dx.copy_from_slice(&self.sol[..n]);
         // dz = W (A_I dx + ri) − rc / s ; ds = −(rc + s dz) / z.
         mul(&self.ai, &self.dx, &mut self.tmp_i);
-        for i in 0..mi {
-            let dz = self.w[i] * (self.tmp_i[i] + self.ri[i]) - self.rc[i] * self.inv_s[i];
-            self.dz[i] = dz;
-            self.ds[i] = -(self.rc[i] + self.si[i] * dz) * self.inv_z[i];
+        for ((dz, ds), (((&adx, &r), (&c, &w)), ((&is, &iz), &s))) in
+            self.dz.iter_mut().zip(self.ds.iter_mut()).zip(
+                self.tmp_i
+                    .iter()
+                    .zip(&self.ri)
+                    .zip(self.rc.iter().zip(&self.w))
+                    .zip(self.inv_s.iter().zip(&self.inv_z).zip(&self.si)),
+            )
+        {
+            let d = w * (adx + r) - c * is;
+            *dz = d;
+            *ds = -(c + s * d) * iz;
         }
     }
 
@@ -661,37 +666,48 @@ impl IpmSolver {
                 break;
             }
             let mu = dot(&self.si, &self.zi) / mi.max(1) as f64;
-            for i in 0..mi {
-                self.inv_s[i] = 1.0 / self.si[i];
-                self.inv_z[i] = 1.0 / self.zi[i];
-                self.w[i] = self.zi[i] * self.inv_s[i];
+            for ((is, iz), (w, (&s, &z))) in self
+                .inv_s
+                .iter_mut()
+                .zip(self.inv_z.iter_mut())
+                .zip(self.w.iter_mut().zip(self.si.iter().zip(&self.zi)))
+            {
+                *is = 1.0 / s;
+                *iz = 1.0 / z;
+                *w = z * *is;
             }
             if !self.factor() {
                 status = SolverStatus::NumericalError;
                 break;
             }
             // Predictor (affine scaling).
-            for i in 0..mi {
-                self.rc[i] = self.si[i] * self.zi[i];
+            for (c, (&s, &z)) in self.rc.iter_mut().zip(self.si.iter().zip(&self.zi)) {
+                *c = s * z;
             }
             self.direction();
             let alpha_aff = max_step(&self.si, &self.ds).min(max_step(&self.zi, &self.dz));
-            let mut mu_aff = 0.0;
-            for i in 0..mi {
-                mu_aff +=
-                    (self.si[i] + alpha_aff * self.ds[i]) * (self.zi[i] + alpha_aff * self.dz[i]);
-            }
-            mu_aff /= mi.max(1) as f64;
+            let mu_aff = self
+                .si
+                .iter()
+                .zip(&self.ds)
+                .zip(self.zi.iter().zip(&self.dz))
+                .map(|((&s, &ds), (&z, &dz))| (s + alpha_aff * ds) * (z + alpha_aff * dz))
+                .sum::<f64>()
+                / mi.max(1) as f64;
             let sigma = if mu > 0.0 {
                 (mu_aff / mu).clamp(0.0, 1.0).powi(3)
             } else {
                 0.0
             };
             // Corrector: centring and the second-order term.
-            self.dsa.copy_from_slice(&self.ds);
-            self.dza.copy_from_slice(&self.dz);
-            for i in 0..mi {
-                self.rc[i] = self.si[i] * self.zi[i] + self.dsa[i] * self.dza[i] - sigma * mu;
+            let sm = sigma * mu;
+            for (c, ((&s, &z), (&ds, &dz))) in self.rc.iter_mut().zip(
+                self.si
+                    .iter()
+                    .zip(&self.zi)
+                    .zip(self.ds.iter().zip(&self.dz)),
+            ) {
+                *c = s * z + ds * dz - sm;
             }
             self.direction();
             let alpha =
@@ -700,15 +716,17 @@ impl IpmSolver {
                 status = SolverStatus::NumericalError;
                 break;
             }
-            for i in 0..n {
-                self.solution.x[i] += alpha * self.dx[i];
+            for (x, &d) in self.solution.x.iter_mut().zip(&self.dx) {
+                *x += alpha * d;
             }
-            for e in 0..neq {
-                self.y[e] += alpha * self.sol[n + e];
+            for (y, &d) in self.y.iter_mut().zip(&self.sol[n..]) {
+                *y += alpha * d;
             }
-            for i in 0..mi {
-                self.si[i] += alpha * self.ds[i];
-                self.zi[i] += alpha * self.dz[i];
+            for (s, &d) in self.si.iter_mut().zip(&self.ds) {
+                *s += alpha * d;
+            }
+            for (z, &d) in self.zi.iter_mut().zip(&self.dz) {
+                *z += alpha * d;
             }
             self.solution.iterations += 1;
         }
