@@ -1003,6 +1003,35 @@ mod tests {
     }
 
     #[test]
+    fn an_infeasible_problem_is_not_reported_solved() {
+        // x_0 + x_1 = 0, x_0 ≤ −1, −x_0 ≤ −1 (x_0 ≥ 1): no infeasibility certificate, but the
+        // status must not be Solved (the SCP treats anything else as a failed subproblem).
+        let p = CscMatrix::new_from_triplets(2, 2, vec![0, 1], vec![0, 1], vec![1.0, 1.0]);
+        let a = CscMatrix::new_from_triplets(
+            3,
+            2,
+            vec![0, 0, 1, 2],
+            vec![0, 1, 0, 0],
+            vec![1.0, 1.0, 1.0, -1.0],
+        );
+        let qp = (p, vec![0.1, -0.2], a, vec![0.0, -1.0, -1.0], 1);
+        let s = ipm(&qp, 1e-4);
+        println!(
+            "infeasible: {:?} after {} iterations",
+            s.solution.status, s.solution.iterations
+        );
+        assert!(
+            matches!(
+                s.solution.status,
+                SolverStatus::MaxIterations | SolverStatus::NumericalError
+            ),
+            "{:?} after {}",
+            s.solution.status,
+            s.solution.iterations
+        );
+    }
+
+    #[test]
     fn an_updated_solver_solves_as_one_built_fresh() {
         let first = random_qp(3, 60, 20, 80);
         // Same pattern, other values: scale and shift every value of the first problem.

@@ -28,6 +28,11 @@
 //! (terms `h·δ²` become `h̄·δ² + (h − h̄)·δ̄²`), and solves the resulting QP with Clarabel inside a
 //! box trust region. Obstacle, bound, lateral and goal constraints are elastic (ℓ1 exact penalty);
 //! steps are accepted on the ℓ1 merit function with the usual ratio test.
+//!
+//! The QP solver is [`OcpSettings::qp_backend`]: Clarabel (default), or [`crate::ipm`], an
+//! interior-point solver that factors the reduced KKT system (the inequality rows eliminated
+//! into the Hessian); `PLANNER_QP=ipm` selects it when a planner is built
+//! ([`crate::qp_backend_from_env`]).
 // Index loops mirror the equations' subscripts.
 #![allow(clippy::needless_range_loop)]
 
@@ -240,11 +245,11 @@ pub struct ScpOutcome {
     pub objective_settled: bool,
     /// The deadline stopped the iterations.
     pub out_of_time: bool,
-    /// Wall time spent building and solving the QPs (Clarabel set-up and solve).
+    /// Wall time spent building and solving the QPs (the QP solver's set-up and solve).
     pub qp_time: std::time::Duration,
     /// Wall time spent building the subproblems (linearisation, assembly).
     pub build_time: std::time::Duration,
-    /// Clarabel interior-point iterations, summed over the subproblems.
+    /// The QP solver's interior-point iterations, summed over the subproblems.
     pub qp_iterations: usize,
 }
 
@@ -1269,6 +1274,44 @@ mod tests {
             assert_eq!(mat.rowval, fresh.rowval);
             assert_eq!(out, fresh.nzval);
         }
+    }
+
+    #[test]
+    fn an_ipm_solver_updated_in_place_solves_as_one_built_fresh() {
+        // The solve's path with the Ipm backend: built for one subproblem, updated with the
+        // next one's values through the pattern; nothing of the first values is kept, so the
+        // same iterates to the bit as a solver built for the second one.
+        let s = settings();
+        let ((ri, ci, v), b, (pi, pj, pv), q, _) = assemble(0.1);
+        let (amat, pa) = Pattern::build(b.len(), 6, &ri, &ci, &v);
+        let (pmat, pp) = Pattern::build(6, 6, &pi, &pj, &pv);
+        let neq = 1;
+        let mut updated = QpSolver::new(QpBackend::Ipm, &pmat, &q, &amat, &b, neq, &s).unwrap();
+        updated.solve();
+        let j1 = updated.obj_val();
+        let ((ri2, ci2, v2), b2, (pi2, pj2, pv2), q2, _) = assemble(0.6);
+        assert!(pa.matches(&ri2, &ci2) && pp.matches(&pi2, &pj2));
+        let (mut av, mut pvals) = (Vec::new(), Vec::new());
+        pa.values(&v2, &mut av);
+        pp.values(&pv2, &mut pvals);
+        assert!(updated.update(&s, &pvals, &q2, &av, &b2));
+        updated.solve();
+        let (amat2, _) = Pattern::build(b2.len(), 6, &ri2, &ci2, &v2);
+        let (pmat2, _) = Pattern::build(6, 6, &pi2, &pj2, &pv2);
+        let mut fresh = QpSolver::new(QpBackend::Ipm, &pmat2, &q2, &amat2, &b2, neq, &s).unwrap();
+        fresh.solve();
+        assert_eq!(updated.status(), SolverStatus::Solved);
+        assert_eq!(fresh.status(), SolverStatus::Solved);
+        assert_eq!(updated.x(), fresh.x());
+        assert_eq!(updated.z(), fresh.z());
+        assert_eq!(updated.obj_val(), fresh.obj_val());
+        assert_eq!(updated.iterations(), fresh.iterations());
+        assert!((j1 - fresh.obj_val()).abs() > 1e-3);
+        // And it is the problem Clarabel solves.
+        let mut c = QpSolver::new(QpBackend::Clarabel, &pmat2, &q2, &amat2, &b2, neq, &s).unwrap();
+        c.solve();
+        let (jc, ji) = (c.obj_val(), fresh.obj_val());
+        assert!((jc - ji).abs() <= 1e-5 * (1.0 + jc.abs()), "{ji} vs {jc}");
     }
 
     #[test]
