@@ -860,12 +860,17 @@ mod tests {
     }
 
     fn ipm(qp: &Qp, tol: f64) -> IpmSolver {
+        ipm_refined(qp, tol, 0)
+    }
+
+    fn ipm_refined(qp: &Qp, tol: f64, refine_steps: u32) -> IpmSolver {
         let (p, q, a, b, neq) = qp;
         let settings = IpmSettings {
             tol_gap_abs: tol,
             tol_gap_rel: tol,
             tol_feas: tol / 10.0,
             max_iter: 60,
+            refine_steps,
             ..IpmSettings::default()
         };
         let mut s = IpmSolver::new(p, q, a, b, *neq, settings).unwrap();
@@ -893,14 +898,15 @@ mod tests {
     #[test]
     fn random_planner_shaped_qps_match_clarabel() {
         // The planner's tolerances (gap 1e-4, feasibility 1e-5) and tight ones.
-        for &tol in &[1e-4, 1e-8] {
+        // Default (no iterative refinement), and with two refinement steps.
+        for &(tol, refine) in &[(1e-4, 0), (1e-8, 0), (1e-8, 2)] {
             let mut iters = (0, 0);
             let mut worst = (0.0f64, 0.0f64);
             for seed in 0..20u64 {
                 let (n, neq) = (100 + 5 * seed as usize, 50 + 2 * seed as usize);
                 let qp = random_qp(seed, n, neq, 120 + 4 * seed as usize);
                 let c = clarabel(&qp, tol);
-                let s = ipm(&qp, tol);
+                let s = ipm_refined(&qp, tol, refine);
                 assert_eq!(c.solution.status, SolverStatus::Solved, "seed {seed}");
                 assert_eq!(s.solution.status, SolverStatus::Solved, "seed {seed}");
                 iters.0 += c.solution.iterations;
@@ -935,7 +941,7 @@ mod tests {
                 );
             }
             println!(
-                "tol {tol:.0e}: interior-point iterations over 20 QPs: clarabel {} ipm {}; \
+                "tol {tol:.0e}, refinement {refine}: interior-point iterations over 20 QPs: clarabel {} ipm {}; \
                  largest relative objective difference to clarabel {:.1e}, to the optimum {:.1e}",
                 iters.0, iters.1, worst.0, worst.1
             );
