@@ -17,6 +17,11 @@
 //! Stopping as Clarabel's (`res_primal`, `res_dual` relative to the norms of `b`/`q` and of the
 //! iterate, gap `|pobj − dobj|` absolute or relative). No equilibration, no infeasibility
 //! certificate: an infeasible problem ends with `MaxIterations` or `NumericalError`.
+//!
+//! Measured on the planner's subproblems (`planner/tests/qp_backend.rs`, `qp_backend_timing`,
+//! medians of 30 plans per scenario of the six scenarios): QP time per interior-point iteration
+//! 21–45 µs against Clarabel's 43–97 µs, with 4–27 % more iterations (291 against 247 in all);
+//! QP time per plan 0.52–0.67 of Clarabel's (two runs).
 // Index loops mirror the equations' subscripts.
 #![allow(clippy::needless_range_loop)]
 
