@@ -6,7 +6,7 @@
 //! `time_budget_ms = 50`, to show the time / objective trade-off of the best-so-far answer.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ipc_types::msg::{MapObstacle, PathMsg, Pose};
+use ipc_types::msg::PathMsg;
 use planner::HighLevelPlanner;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -32,30 +32,7 @@ fn run(c: &mut Criterion, group: &str, budget_ms: Option<f64>) {
         let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"));
         let l = config::load_scenario(&p).expect("scenario");
         let s = &l.scenario;
-        let obs: Vec<MapObstacle> = s
-            .static_obstacles
-            .iter()
-            .enumerate()
-            .map(|(i, o)| MapObstacle {
-                x: o.x,
-                y: o.y,
-                radius: o.radius,
-                id: i as u32,
-                hits: 1,
-            })
-            .collect();
-        let start = Pose {
-            x: s.start.x,
-            y: s.start.y,
-            heading: s.start.heading,
-            speed: s.start.speed,
-        };
-        let goal = Pose {
-            x: s.goal.x,
-            y: s.goal.y,
-            heading: s.goal.heading,
-            speed: s.goal.speed,
-        };
+        let (start, goal, obs) = planner::offline_request(s);
         let mut params = l.params.clone();
         if let Some(b) = budget_ms {
             params.planner.time_budget_ms = b;

@@ -1005,13 +1005,9 @@ pub struct OfflinePlan {
     pub trajectory: Option<Trajectory>,
 }
 
-/// `truck-sim plan`: plans once from the scenario's start to its goal with every static obstacle
-/// known (the moving obstacles are the low-level planner's business).
-pub fn plan_offline(
-    scenario: &config::Scenario,
-    params: &config::Params,
-) -> Result<OfflinePlan, PlannerInitError> {
-    let mut planner = HighLevelPlanner::new(params, &scenario.map)?;
+/// The request of [`plan_offline`]: the scenario's start and goal as poses, and its static
+/// obstacles as a known map (each detected once, ids in file order).
+pub fn offline_request(scenario: &config::Scenario) -> (Pose, Pose, Vec<MapObstacle>) {
     let start = Pose {
         x: scenario.start.x,
         y: scenario.start.y,
@@ -1024,7 +1020,7 @@ pub fn plan_offline(
         heading: scenario.goal.heading,
         speed: scenario.goal.speed,
     };
-    let obs: Vec<MapObstacle> = scenario
+    let obs = scenario
         .static_obstacles
         .iter()
         .enumerate()
@@ -1036,6 +1032,17 @@ pub fn plan_offline(
             hits: 1,
         })
         .collect();
+    (start, goal, obs)
+}
+
+/// `truck-sim plan`: plans once from the scenario's start to its goal with every static obstacle
+/// known (the moving obstacles are the low-level planner's business).
+pub fn plan_offline(
+    scenario: &config::Scenario,
+    params: &config::Params,
+) -> Result<OfflinePlan, PlannerInitError> {
+    let mut planner = HighLevelPlanner::new(params, &scenario.map)?;
+    let (start, goal, obs) = offline_request(scenario);
     let mut path = Box::<PathMsg>::default();
     let report = planner.plan(&start, &goal, &obs, &mut path);
     Ok(OfflinePlan {

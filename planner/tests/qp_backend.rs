@@ -29,34 +29,13 @@ struct Case {
 fn case(name: &str) -> Case {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"));
     let l = config::load_scenario(&p).unwrap_or_else(|e| panic!("{name}: {e:?}"));
-    let s = &l.scenario;
+    let (start, goal, obs) = offline_request(&l.scenario);
     Case {
         params: l.params.clone(),
-        map: s.map.clone(),
-        start: Pose {
-            x: s.start.x,
-            y: s.start.y,
-            heading: s.start.heading,
-            speed: s.start.speed,
-        },
-        goal: Pose {
-            x: s.goal.x,
-            y: s.goal.y,
-            heading: s.goal.heading,
-            speed: s.goal.speed,
-        },
-        obs: s
-            .static_obstacles
-            .iter()
-            .enumerate()
-            .map(|(i, o)| MapObstacle {
-                x: o.x,
-                y: o.y,
-                radius: o.radius,
-                id: i as u32,
-                hits: 1,
-            })
-            .collect(),
+        map: l.scenario.map.clone(),
+        start,
+        goal,
+        obs,
     }
 }
 
